@@ -1,0 +1,47 @@
+"""pac-certify: PAC-Bayes generalization certificates for robot policies.
+
+The core works on any cost matrix C ∈ [0, 1]^{m×N} (m candidate policies, N real environments):
+
+>>> import numpy as np, pac_certify
+>>> costs = np.random.default_rng(0).binomial(1, 0.2, size=(10, 500)).astype(float)
+>>> result = pac_certify.optimize_posterior(costs, delta=0.01)      # doctest: +SKIP
+>>> result.bound                                                      # doctest: +SKIP
+
+Heavy submodules (CVXPY for the REP solver) are imported only when first used.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from .errors import InvalidInputError
+
+__version__ = "0.1.0"
+
+# public name -> submodule that defines it (imported lazily on first access)
+_LAZY = {
+    "bounds": None,
+    "optimize_posterior": "posterior",
+    "PosteriorResult": "posterior",
+    "certify": "certificate",
+    "certify_sampled": "certificate",
+    "Certificate": "certificate",
+    "load_costs": "costs",
+    "CostMatrix": "costs",
+}
+
+__all__ = ["InvalidInputError", "__version__", *_LAZY]
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _LAZY:
+        raise AttributeError(f"module 'pac_certify' has no attribute {name!r}")
+    module_name = _LAZY[name]
+    if module_name is None:
+        return importlib.import_module(f".{name}", __name__)
+    return getattr(importlib.import_module(f".{module_name}", __name__), name)
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

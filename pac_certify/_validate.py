@@ -1,0 +1,126 @@
+"""Validation at the boundary: turn user input into float arrays or raise InvalidInputError.
+
+Every public function of the core calls these before doing any math, so the messages are
+uniform: they name the argument and the first offending value with its position.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import InvalidInputError
+
+__all__ = [
+    "as_float_array",
+    "check_choice",
+    "check_delta",
+    "check_in_unit_interval",
+    "check_nonnegative",
+    "check_positive_int",
+    "check_probability_vector",
+    "first_bad",
+    "scalar_or_array",
+]
+
+
+def first_bad(arr: np.ndarray, bad: np.ndarray) -> str:
+    """Describe the first element of ``arr`` flagged by the boolean mask ``bad``."""
+    idx = tuple(int(i) for i in np.argwhere(bad)[0])
+    value = arr[idx] if arr.ndim else arr[()]
+    where = "" if arr.ndim == 0 else f" at index {idx[0] if len(idx) == 1 else idx}"
+    return f"{value!r}{where}"
+
+
+def as_float_array(x: object, name: str, *, allow_inf: bool = False) -> np.ndarray:
+    """``x`` as a float64 array; rejects non-numbers, NaN and (unless allowed) ±inf."""
+    if isinstance(x, (str, bytes)):
+        raise InvalidInputError(f"{name} must be a number or an array of numbers, got {x!r}")
+    try:
+        arr = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(
+            f"{name} must be a number or an array of numbers, got {x!r}"
+        ) from exc
+    if arr.size == 0:
+        raise InvalidInputError(f"{name} must not be empty")
+    nan = np.isnan(arr)
+    if nan.any():
+        raise InvalidInputError(f"{name} must not be NaN, got {first_bad(arr, nan)}")
+    if not allow_inf:
+        inf = np.isinf(arr)
+        if inf.any():
+            raise InvalidInputError(f"{name} must be finite, got {first_bad(arr, inf)}")
+    return arr
+
+
+def _check(arr: np.ndarray, bad: np.ndarray, name: str, rule: str) -> np.ndarray:
+    if bad.any():
+        raise InvalidInputError(f"{name} must {rule}, got {first_bad(arr, bad)}")
+    return arr
+
+
+def check_in_unit_interval(x: object, name: str) -> np.ndarray:
+    """``x`` with every entry in the closed interval [0, 1] (costs, empirical means)."""
+    arr = as_float_array(x, name)
+    return _check(arr, (arr < 0.0) | (arr > 1.0), name, "lie in [0, 1]")
+
+
+def check_delta(x: object, name: str = "delta") -> np.ndarray:
+    """A confidence parameter: every entry in the open interval (0, 1)."""
+    arr = as_float_array(x, name)
+    return _check(arr, (arr <= 0.0) | (arr >= 1.0), name, "lie in (0, 1)")
+
+
+def check_nonnegative(x: object, name: str, *, allow_inf: bool = False) -> np.ndarray:
+    """Every entry ≥ 0 (a KL divergence, a kl budget); +inf allowed only if asked."""
+    arr = as_float_array(x, name, allow_inf=allow_inf)
+    return _check(arr, arr < 0.0, name, "be >= 0")
+
+
+def check_positive_int(x: object, name: str, *, minimum: int = 1) -> np.ndarray:
+    """Integer-valued entries ≥ ``minimum`` (sample sizes), returned as an int64 array."""
+    if isinstance(x, bool) or isinstance(x, (str, bytes)):
+        raise InvalidInputError(f"{name} must be an integer >= {minimum}, got {x!r}")
+    arr = as_float_array(x, name)
+    non_int = arr != np.floor(arr)
+    _check(arr, non_int, name, "be an integer")
+    _check(arr, arr < minimum, name, f"be an integer >= {minimum}")
+    if (arr > 2**53).any():
+        raise InvalidInputError(f"{name} is too large to be exact in float64")
+    return arr.astype(np.int64)
+
+
+def check_probability_vector(
+    x: object, name: str, *, length: int | None = None, atol: float = 1e-9
+) -> np.ndarray:
+    """A 1-D probability vector: finite, ≥ 0, sums to 1 within ``atol``, of ``length`` entries.
+
+    Returned renormalised exactly (divided by its float sum) so downstream math sees Σ = 1.
+    """
+    arr = as_float_array(x, name)
+    if arr.ndim != 1:
+        raise InvalidInputError(f"{name} must be a 1-D vector, got shape {arr.shape}")
+    if length is not None and arr.shape[0] != length:
+        raise InvalidInputError(
+            f"{name} must have {length} entries (one per policy), got {arr.shape[0]}"
+        )
+    _check(arr, arr < 0.0, name, "be >= 0")
+    total = math.fsum(arr.tolist())
+    if not abs(total - 1.0) <= atol:
+        raise InvalidInputError(f"{name} must sum to 1, got sum {total!r}")
+    return arr / total
+
+
+def check_choice(value: object, name: str, choices: tuple[str, ...]) -> str:
+    """``value`` must be one of ``choices`` (a string option such as ``objective``)."""
+    if not isinstance(value, str) or value not in choices:
+        raise InvalidInputError(f"{name} must be one of {', '.join(choices)}; got {value!r}")
+    return value
+
+
+def scalar_or_array(out: np.ndarray) -> float | np.ndarray:
+    """Return a Python float for 0-d results, the array otherwise (the bounds' convention)."""
+    return float(out) if np.ndim(out) == 0 else out
+

@@ -1,0 +1,1 @@
+"""Certificate documents (HTML, Markdown, JSON) rendered from a ``pac_certify.Certificate``."""

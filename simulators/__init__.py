@@ -1,0 +1,48 @@
+"""Simulator plugins that produce cost matrices for pac-certify.
+
+>>> import simulators
+>>> [t.name for t in simulators.registered_tasks()]      # doctest: +SKIP
+>>> task = simulators.make("toy")                          # doctest: +SKIP
+
+Built-in tasks are registered here by lazy reference, so importing this package imports no
+simulator (and no PyBullet) until a task is made.
+"""
+
+from __future__ import annotations
+
+from .base import (
+    ENTRY_POINT_GROUP,
+    EnvSpec,
+    MissingDependencyError,
+    Task,
+    TaskCheckError,
+    TaskCheckReport,
+    TaskInfo,
+    _register,
+    check_task,
+    make,
+    register,
+    registered_tasks,
+    task_info,
+)
+
+__all__ = [
+    "ENTRY_POINT_GROUP",
+    "EnvSpec",
+    "MissingDependencyError",
+    "Task",
+    "TaskCheckError",
+    "TaskCheckReport",
+    "TaskInfo",
+    "check_task",
+    "make",
+    "register",
+    "registered_tasks",
+    "task_info",
+]
+
+# Built-in tasks: (name, lazy entry point, pip extra with its optional dependencies, description)
+_BUILTIN_TASKS: tuple[tuple[str, str, str | None, str], ...] = ()
+
+for _name, _entry, _extra, _description in _BUILTIN_TASKS:
+    _register(TaskInfo(_name, _entry, _extra, _description, "builtin"))
