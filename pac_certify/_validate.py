@@ -81,7 +81,7 @@ def check_nonnegative(x: object, name: str, *, allow_inf: bool = False) -> np.nd
 
 def check_positive_int(x: object, name: str, *, minimum: int = 1) -> np.ndarray:
     """Integer-valued entries ≥ ``minimum`` (sample sizes), returned as an int64 array."""
-    if isinstance(x, bool) or isinstance(x, (str, bytes)):
+    if isinstance(x, (bool, str, bytes)):
         raise InvalidInputError(f"{name} must be an integer >= {minimum}, got {x!r}")
     arr = as_float_array(x, name)
     non_int = arr != np.floor(arr)
@@ -123,4 +123,3 @@ def check_choice(value: object, name: str, choices: tuple[str, ...]) -> str:
 def scalar_or_array(out: np.ndarray) -> float | np.ndarray:
     """Return a Python float for 0-d results, the array otherwise (the bounds' convention)."""
     return float(out) if np.ndim(out) == 0 else out
-

@@ -116,7 +116,7 @@ class Task(abc.ABC):
         """Named run configurations (``smoke``, ``laptop``, ``paper``, …) as config overrides."""
         return {}
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - optional hook, a no-op unless overridden
         """Release simulator resources (e.g. a PyBullet client). Safe to call twice."""
 
     def __enter__(self) -> Task:
@@ -181,7 +181,7 @@ def _load_entry_points() -> None:
             continue
         try:
             _register(TaskInfo(ep.name, ep.value, None, "", f"entry point {ep.value}"))
-        except Exception as exc:  # noqa: BLE001 - a broken plugin must not break the others
+        except Exception as exc:
             warnings.warn(
                 f"ignoring simulator entry point {ep.name!r} ({ep.value}): {exc}", stacklevel=2
             )
@@ -235,7 +235,9 @@ def make(name: str, **kwargs: Any) -> Task:
     """Build the task registered as ``name`` with constructor arguments ``kwargs``."""
     task = _resolve(task_info(name))(**kwargs)
     if not isinstance(task, Task):
-        raise TaskCheckError(f"task {name!r}: the factory returned {type(task).__name__}, not a Task")
+        raise TaskCheckError(
+            f"task {name!r}: the factory returned {type(task).__name__}, not a Task"
+        )
     return task
 
 
@@ -269,7 +271,9 @@ def _check_spec(task: Task, spec: object, origin: str) -> EnvSpec:
 
 
 def _check_cost(task: Task, cost: object, where: str) -> float:
-    if isinstance(cost, (bool, np.bool_)) or not isinstance(cost, (float, int, np.floating, np.integer)):
+    if isinstance(cost, (bool, np.bool_)) or not isinstance(
+        cost, (float, int, np.floating, np.integer)
+    ):
         raise _fail(task, f"rollout must return a number, got {type(cost).__name__} {where}")
     value = float(cost)
     if not (math.isfinite(value) and 0.0 <= value <= 1.0):
@@ -296,7 +300,9 @@ def check_task(task: Task, *, n_envs: int = 3, seed: int = 0) -> TaskCheckReport
     theta0 = np.asarray(task.initial_params())
     if theta0.shape != (dim,) or theta0.dtype != np.float64:
         raise _fail(
-            task, f"initial_params() must be float64 of shape ({dim},), got {theta0.dtype} {theta0.shape}"
+            task,
+            f"initial_params() must be float64 of shape ({dim},), "
+            f"got {theta0.dtype} {theta0.shape}",
         )
     if not np.isfinite(theta0).all():
         raise _fail(task, "initial_params() contains NaN or inf")
@@ -310,8 +316,14 @@ def check_task(task: Task, *, n_envs: int = 3, seed: int = 0) -> TaskCheckReport
     ]
     envs: list[EnvSpec] = []
     for label, sampler in samplers:
-        first = [_check_spec(task, sampler(np.random.default_rng([seed, i])), label) for i in range(n_envs)]
-        again = [_check_spec(task, sampler(np.random.default_rng([seed, i])), label) for i in range(n_envs)]
+        first = [
+            _check_spec(task, sampler(np.random.default_rng([seed, i])), label)
+            for i in range(n_envs)
+        ]
+        again = [
+            _check_spec(task, sampler(np.random.default_rng([seed, i])), label)
+            for i in range(n_envs)
+        ]
         if first != again:
             raise _fail(task, f"{label} is not a pure function of the rng seed")
         if n_envs > 1 and all(spec == first[0] for spec in first):
@@ -328,7 +340,10 @@ def check_task(task: Task, *, n_envs: int = 3, seed: int = 0) -> TaskCheckReport
         for j, env in enumerate(envs):
             where = f"(params #{k}, env #{j})"
             cost = _check_cost(task, task.rollout(theta.copy(), env), where)
-            if _check_cost(task, task.rollout(theta.copy(), json.loads(json.dumps(env))), where) != cost:
+            if (
+                _check_cost(task, task.rollout(theta.copy(), json.loads(json.dumps(env))), where)
+                != cost
+            ):
                 raise _fail(task, f"rollout is not deterministic {where}")
             single.append(cost)
             n_rollouts += 2

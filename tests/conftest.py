@@ -23,7 +23,9 @@ def _env() -> dict[str, str]:
 def run_cli():
     """``run_cli("bound", "--emp", "0.1", ...)`` → CompletedProcess (text, not checked)."""
 
-    def run(*args: str, cwd: Path | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
+    def run(
+        *args: str, cwd: Path | None = None, timeout: float = 300
+    ) -> subprocess.CompletedProcess:
         return subprocess.run(
             [sys.executable, "-m", "pac_certify", *args],
             capture_output=True,

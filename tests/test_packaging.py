@@ -6,11 +6,20 @@ import re
 import subprocess
 import sys
 import textwrap
-import tomllib
 
+import tomllib
 from conftest import REPO, _env
 
-OPTIONAL = ("pybullet", "jinja2", "matplotlib", "trimesh", "distributed", "dask", "simulators", "reports")
+OPTIONAL = (
+    "pybullet",
+    "jinja2",
+    "matplotlib",
+    "trimesh",
+    "distributed",
+    "dask",
+    "simulators",
+    "reports",
+)
 
 
 def _run_with_blocked_imports(code: str) -> subprocess.CompletedProcess:
