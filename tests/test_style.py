@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 import sys
 
@@ -10,9 +9,10 @@ from conftest import REPO
 
 
 def _ruff(*args: str) -> subprocess.CompletedProcess:
-    exe = shutil.which("ruff") or shutil.which("ruff", path=str(REPO / ".venv" / "bin"))
-    cmd = [exe] if exe else [sys.executable, "-m", "ruff"]
-    return subprocess.run([*cmd, *args], capture_output=True, text=True, cwd=REPO)
+    # ruff comes with the `test` extra, in the same environment as pytest
+    return subprocess.run(
+        [sys.executable, "-m", "ruff", *args], capture_output=True, text=True, cwd=REPO
+    )
 
 
 def test_ruff_lint_clean():
