@@ -181,7 +181,7 @@ def _load_entry_points() -> None:
             continue
         try:
             _register(TaskInfo(ep.name, ep.value, None, "", f"entry point {ep.value}"))
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 - a broken plugin must not break the others
             warnings.warn(
                 f"ignoring simulator entry point {ep.name!r} ({ep.value}): {exc}", stacklevel=2
             )
