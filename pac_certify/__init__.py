@@ -24,9 +24,11 @@ _LAZY = {
     "bounds": None,
     "optimize_posterior": "posterior",
     "PosteriorResult": "posterior",
-    "certify": "certificate",
-    "certify_sampled": "certificate",
+    "certify": "certify",
+    "certify_sampled": "certify",
+    "data_splitting_baseline": "certify",
     "Certificate": "certificate",
+    "load_certificate": "certificate",
     "load_costs": "costs",
     "CostMatrix": "costs",
 }

@@ -28,7 +28,7 @@ __all__ = [
 def first_bad(arr: np.ndarray, bad: np.ndarray) -> str:
     """Describe the first element of ``arr`` flagged by the boolean mask ``bad``."""
     idx = tuple(int(i) for i in np.argwhere(bad)[0])
-    value = arr[idx] if arr.ndim else arr[()]
+    value = float(arr[idx] if arr.ndim else arr[()])
     where = "" if arr.ndim == 0 else f" at index {idx[0] if len(idx) == 1 else idx}"
     return f"{value!r}{where}"
 

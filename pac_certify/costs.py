@@ -110,7 +110,12 @@ def as_cost_matrix(
     or values outside [0, 1], naming the first bad entry as (policy, env).
     """
     if isinstance(costs, CostMatrix):
-        return costs
+        if policy_names is None and env_names is None:
+            return costs
+        source, source_sha256 = source or costs.source, source_sha256 or costs.source_sha256
+        policy_names = costs.policy_names if policy_names is None else policy_names
+        env_names = costs.env_names if env_names is None else env_names
+        costs = np.asarray(costs.costs)
     try:
         arr = np.array(costs, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -130,8 +135,8 @@ def as_cost_matrix(
         if test.any():
             i, j = (int(v) for v in np.argwhere(test)[0])
             raise InvalidInputError(
-                f"{name} {rule}: value {arr[i, j]!r} at {_label(policy_names, i, 'policy')}, "
-                f"{_label(env_names, j, 'env')}"
+                f"{name} {rule}: value {float(arr[i, j])!r} at "
+                f"{_label(policy_names, i, 'policy')}, {_label(env_names, j, 'env')}"
             )
     arr.setflags(write=False)
     return CostMatrix(
@@ -184,16 +189,24 @@ _Read = tuple[np.ndarray, "list[str] | None", "list[str] | None"]
 
 
 def _np_load(path: Path) -> Any:
+    with open(path, "rb") as fh:
+        magic = fh.read(6)
+    if magic != b"\x93NUMPY" and not magic.startswith(b"PK"):
+        raise InvalidInputError(f"costs file {path.name!r} is not a valid NumPy .npy/.npz file")
     try:
         return np.load(path, allow_pickle=False)
     except ValueError as exc:  # object arrays need pickle: refused
-        raise InvalidInputError(
-            f"costs file {path.name!r} holds Python objects (pickles are never loaded): {exc}"
-        ) from exc
+        raise _pickle_refused(path, exc) from exc
     except (OSError, EOFError) as exc:
         raise InvalidInputError(
             f"costs file {path.name!r} is not a valid NumPy file: {exc}"
         ) from exc
+
+
+def _pickle_refused(path: Path, exc: Exception) -> InvalidInputError:
+    return InvalidInputError(
+        f"costs file {path.name!r} holds Python objects (pickles are never loaded): {exc}"
+    )
 
 
 def _numeric(arr: np.ndarray, path: Path) -> np.ndarray:
@@ -210,20 +223,27 @@ def _read_npy(path: Path) -> _Read:
 
 def _read_npz(path: Path) -> _Read:
     with _np_load(path) as data:
-        keys = list(data.keys())
-        if "costs" in keys:
-            key = "costs"
-        elif len(keys) == 1:
-            key = keys[0]
-        else:
-            raise InvalidInputError(
-                f"costs file {path.name!r}: no array named 'costs' (found {', '.join(keys)})"
-            )
-        arr = _numeric(data[key], path)
-        names = [
-            [str(v) for v in data[k].tolist()] if k in keys else None
-            for k in ("policy_names", "env_names")
-        ]
+        try:
+            return _npz_arrays(data, path)
+        except ValueError as exc:  # an object array inside the archive
+            raise _pickle_refused(path, exc) from exc
+
+
+def _npz_arrays(data: Any, path: Path) -> _Read:
+    keys = list(data.keys())
+    if "costs" in keys:
+        key = "costs"
+    elif len(keys) == 1:
+        key = keys[0]
+    else:
+        raise InvalidInputError(
+            f"costs file {path.name!r}: no array named 'costs' (found {', '.join(keys)})"
+        )
+    arr = _numeric(data[key], path)
+    names = [
+        [str(v) for v in data[k].tolist()] if k in keys else None
+        for k in ("policy_names", "env_names")
+    ]
     return arr, names[0], names[1]
 
 

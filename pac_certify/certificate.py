@@ -1,0 +1,167 @@
+"""The ``Certificate``: one JSON-serialisable object that reports, documents and ``verify`` share.
+
+A certificate states a number B and the guarantee it comes with, in plain words, next to every
+number needed to re-check it: the inputs' hashes, δ and how it was split, the posterior, every
+bound kind, the solver and its status, diagnostics, validation evidence, and provenance.
+``Certificate.to_dict()`` gives JSON-native types (numbers as numbers); ``from_dict`` reads any
+schema version this package knows.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import InvalidInputError
+
+__all__ = ["SCHEMA_VERSION", "Certificate", "guarantee_sentence", "load_certificate"]
+
+SCHEMA_VERSION = "1.0"
+KNOWN_SCHEMA_VERSIONS = ("1.0",)
+
+
+def _plain(value: Any) -> Any:
+    """JSON-native copy: numpy → Python, tuples → lists, mappings → dicts; NaN/inf → None."""
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, np.generic):
+        return _plain(value.item())
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def guarantee_sentence(
+    *, bound: float, delta: float, n_envs: int, binary: bool, single_policy: bool, sampled: bool
+) -> str:
+    """The guarantee in one plain-words sentence (the MAPIE / Model Card style)."""
+    who = (
+        "the policy"
+        if single_policy
+        else "a policy drawn from the posterior (the distribution over policies this "
+        "certificate describes)"
+    )
+    confidence = f"{1.0 - delta:.6g}"
+    sentence = (
+        f"With probability at least {confidence} (δ = {delta:.3g}) over the draw of the "
+        f"N = {n_envs} real environments, {who} has expected cost at most B = {bound:.4f} on a "
+        "new environment from the same distribution"
+    )
+    if sampled:
+        sentence += " (the empirical cost being estimated from sampled policies, as stated below)"
+    if binary and bound < 1.0:
+        sentence += f", i.e. a success rate of at least {1.0 - bound:.2%}"
+    if bound >= 1.0:
+        sentence += "; this bound is vacuous (B ≥ 1): it guarantees nothing"
+    return sentence + "."
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """A PAC-Bayes (or test-set) certificate of generalization. See module docstring."""
+
+    guarantee: str
+    bound: float
+    bound_kind: str
+    theorem: str
+    vacuous: bool
+    delta: float
+    delta_split: Mapping[str, float]
+    n_envs: int
+    m: int
+    objective: str
+    xi: str
+    family: tuple[str, ...]
+    costs_binary: bool
+    emp_cost: float
+    kl: float
+    q: tuple[float, ...]
+    prior: tuple[float, ...]
+    policy_names: tuple[str, ...]
+    bounds: Mapping[str, Mapping[str, Any]]
+    solver: Mapping[str, Any]
+    diagnostics: Mapping[str, Any]
+    created: str
+    inputs: Mapping[str, Any] = field(default_factory=dict)
+    occam: Mapping[str, Any] | None = None
+    per_policy: Mapping[str, Any] | None = None
+    validation: Mapping[str, Any] | None = None
+    sampled: Mapping[str, Any] | None = None
+    bound_vs_n: tuple[Mapping[str, Any], ...] = ()
+    comparisons: Mapping[str, Any] = field(default_factory=dict)
+    settings: Mapping[str, Any] = field(default_factory=dict)
+    provenance: Mapping[str, Any] = field(default_factory=dict)
+    environment: Mapping[str, Any] = field(default_factory=dict)
+    schema_version: str = SCHEMA_VERSION
+
+    @property
+    def success_rate(self) -> float | None:
+        """1 − B for 0/1 costs (a guaranteed success rate), else None."""
+        return 1.0 - self.bound if self.costs_binary else None
+
+    @property
+    def effective_policies(self) -> float:
+        return float(self.diagnostics.get("effective_policies", float("nan")))
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-native dict (key order fixed, so serialisation is byte-reproducible)."""
+        return _plain(asdict(self))
+
+    def to_json(self, path: str | Path | None = None, *, indent: int = 2) -> str:
+        """Serialise; write to ``path`` when given. Same certificate → same bytes."""
+        text = json.dumps(self.to_dict(), indent=indent, allow_nan=False, ensure_ascii=False)
+        if path is not None:
+            Path(path).write_text(text + "\n", encoding="utf-8")
+        return text
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Certificate:
+        """Rebuild from ``to_dict()`` output of any known schema version."""
+        version = str(data.get("schema_version", ""))
+        if version not in KNOWN_SCHEMA_VERSIONS:
+            raise InvalidInputError(
+                f"certificate schema_version {version!r} is not one this pac-certify reads "
+                f"({', '.join(KNOWN_SCHEMA_VERSIONS)})"
+            )
+        names = {f.name for f in fields(cls)}
+        missing = [f.name for f in fields(cls) if f.name not in data and _required(f)]
+        if missing:
+            raise InvalidInputError(f"certificate is missing the field(s) {', '.join(missing)}")
+        kwargs = {k: v for k, v in data.items() if k in names}
+        for key in ("family", "q", "prior", "policy_names", "bound_vs_n"):
+            if key in kwargs and kwargs[key] is not None:
+                kwargs[key] = tuple(kwargs[key])
+        for key in ("bound", "delta", "emp_cost", "kl"):
+            if kwargs.get(key) is None:
+                kwargs[key] = float("inf") if key in ("bound", "kl") else float("nan")
+        return cls(**kwargs)
+
+
+def _required(f: Any) -> bool:
+    from dataclasses import MISSING
+
+    return f.default is MISSING and f.default_factory is MISSING
+
+
+def load_certificate(path: str | Path) -> Certificate:
+    """Read a ``certificate.json``; bad JSON or an unknown schema → ``InvalidInputError``."""
+    path = Path(path)
+    if not path.is_file():
+        raise InvalidInputError(f"certificate file {str(path)!r} does not exist")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise InvalidInputError(f"certificate file {path.name!r} is not valid JSON: {exc}") from exc
+    if not isinstance(data, dict):
+        raise InvalidInputError(f"certificate file {path.name!r} must hold a JSON object")
+    return Certificate.from_dict(data)

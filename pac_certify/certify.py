@@ -1,0 +1,580 @@
+"""``certify``: from a cost matrix (and a prior) to a ``Certificate``.
+
+The default certificate is the paper's: the posterior q optimised for the chosen objective, with
+every PAC-Bayes bound kind evaluated at q at the full δ. All three kinds follow from the same
+PAC-Bayes-kl inequality (Maurer 2004), so reporting the smallest of them — always the kl one — at
+the same δ is valid. Choosing between *different* families (PAC-Bayes vs the Occam/union bound
+over single policies) is only done when asked (``family=("pac-bayes", "occam")``): δ is then
+split evenly across the families (a union bound) and the split is recorded; the smaller bound is
+never picked after the fact at the full δ.
+
+Special cases:
+- one policy (m = 1): PAC-Bayes adds nothing, the certificate is the exact test-set bound
+  (binomial tail inversion for 0/1 costs, kl-Chernoff for costs in [0, 1]);
+- a continuous posterior estimated from L sampled policies: ``certify_sampled`` (sample
+  convergence bound at δ′, then PAC-Bayes at δ; total confidence 1 − δ − δ′).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from . import bounds
+from ._validate import check_choice, check_delta, check_nonnegative, check_positive_int
+from .certificate import Certificate, guarantee_sentence
+from .costs import CostMatrix, as_cost_matrix
+from .errors import InvalidInputError
+from .posterior import OBJECTIVES, SOLVERS, XI_CHOICES, PosteriorResult, optimize_posterior
+from .provenance import environment_info, utc_now
+
+__all__ = [
+    "FAMILIES",
+    "certify",
+    "certify_sampled",
+    "data_splitting_baseline",
+    "diagnostics",
+    "occam_bound",
+    "validation_summary",
+]
+
+FAMILIES = ("pac-bayes", "occam")
+PER_POLICY_LIMIT = 5000  # per-policy intervals are listed in full up to this many policies
+_THEOREMS = {
+    "kl": "PAC-Bayes-kl bound (Maurer 2004; Seeger 2002), budget (KL + log(2√N/δ))/N",
+    "quadratic": "PAC-Bayes quadratic bound (paper Theorem 1, eq. (3)-(4))",
+    "mcallester": "McAllester's PAC-Bayes bound (McAllester 1999; Maurer 2004)",
+}
+
+
+def _theorem(kind: str, xi: str) -> str:
+    text = _THEOREMS[kind]
+    if xi == "maurer":
+        text = text.replace("2√N", "ξ(N)") + ", with Maurer's exact ξ(N) ≤ 2√N"
+    return text
+
+
+def occam_bound(matrix: CostMatrix, prior: np.ndarray, delta: float) -> dict[str, Any]:
+    """Finite-class (Occam / union) bound, simultaneously for every single policy i:
+
+    C_D(π_i) ≤ binomial_tail_inv(k_i, N, δ·q0_i)  (0/1 costs; k_i failures), or the
+    kl-Chernoff bound kl⁻¹(Ĉ_i, log(1/(δ q0_i))/N) for costs in [0, 1].
+    Returns the best single policy and its bound.
+    """
+    n = matrix.n_envs
+    weights = np.asarray(prior, dtype=np.float64)
+    supported = np.flatnonzero(weights > 0.0)
+    if matrix.binary:
+        failures = np.rint(matrix.costs.sum(axis=1)).astype(np.int64)
+        keys = np.stack([failures[supported], weights[supported]], axis=1)
+        uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
+        per_unique = bounds.binomial_tail_inv(
+            uniq[:, 0].astype(np.int64), n, np.minimum(delta * uniq[:, 1], 0.5)
+        )
+        method = "binomial tail inversion (Clopper–Pearson), δ·q0_i per policy"
+    else:
+        means = matrix.costs.mean(axis=1)
+        keys = np.stack([means[supported], weights[supported]], axis=1)
+        uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
+        # means rounded up by a relative 2n·u so the inversion starts from a safe value
+        mean_up = np.minimum(np.nextafter(uniq[:, 0] * (1 + 2.02 * n * 2.0**-53), np.inf), 1.0)
+        per_unique = bounds.kl_chernoff_test_bound(mean_up, n, np.minimum(delta * uniq[:, 1], 0.5))
+        method = "kl-Chernoff test-set bound, δ·q0_i per policy"
+    values = np.ones(matrix.m)
+    values[supported] = np.asarray(per_unique).reshape(-1)[inverse.reshape(-1)]
+    best = int(np.argmin(values))
+    return {
+        "bound": float(values[best]),
+        "policy": best,
+        "policy_name": matrix.policy_names[best],
+        "emp_cost": float(matrix.costs[best].mean()),
+        "delta": float(delta),
+        "method": method,
+        "theorem": "Occam / finite-class union bound over the m prior policies",
+        "vacuous": bool(values[best] >= 1.0),
+    }
+
+
+def _per_policy(matrix: CostMatrix, delta: float) -> dict[str, Any] | None:
+    """Each policy's empirical cost with its own two-sided test-set interval at level δ."""
+    if matrix.m > PER_POLICY_LIMIT:
+        return None
+    n = matrix.n_envs
+    means = matrix.costs.mean(axis=1)
+    half = delta / 2.0
+    if matrix.binary:
+        k = np.rint(matrix.costs.sum(axis=1)).astype(np.int64)
+        lower = bounds.binomial_tail_inv_lower(k, n, half)
+        upper = bounds.binomial_tail_inv(k, n, half)
+        method = "Clopper–Pearson, two-sided"
+    else:
+        budget = math.log(1.0 / half) / n
+        lower = bounds.kl_inv_lower(means, budget)
+        upper = bounds.kl_inv_upper(means, budget)
+        method = "kl-Chernoff, two-sided"
+    return {
+        "emp_cost": np.asarray(means).tolist(),
+        "lower": np.atleast_1d(lower).tolist(),
+        "upper": np.atleast_1d(upper).tolist(),
+        "delta": float(delta),
+        "method": method + " (each policy on its own; informational, not simultaneous)",
+    }
+
+
+def diagnostics(matrix: CostMatrix, posterior_q: np.ndarray, prior: np.ndarray) -> dict[str, Any]:
+    """Why a bound is what it is: effective sizes, duplicate policies, uninformative envs."""
+    costs = np.asarray(matrix.costs)
+    distinct_rows = int(np.unique(costs, axis=0).shape[0])
+    same_everywhere = np.all(costs == costs[:1, :], axis=0)
+    eff_post = float(1.0 / np.dot(posterior_q, posterior_q))
+    eff_prior = float(1.0 / np.dot(prior, prior))
+    warnings: list[str] = []
+    if matrix.m > 1 and eff_prior < 2.0:
+        warnings.append(
+            f"the prior is nearly degenerate (effective number of policies {eff_prior:.3g})"
+        )
+    if matrix.m > 1 and distinct_rows < max(2, matrix.m // 2):
+        warnings.append(
+            f"only {distinct_rows} of {matrix.m} policies behave differently on the real "
+            "environments: the posterior has little to choose from"
+        )
+    if matrix.m > 1 and same_everywhere.mean() > 0.5:
+        warnings.append(
+            f"{same_everywhere.mean():.0%} of the environments give every policy the same cost: "
+            "they cannot inform the choice of posterior"
+        )
+    return {
+        "effective_policies": eff_post,
+        "effective_prior_policies": eff_prior,
+        "distinct_rows": distinct_rows,
+        "identical_env_fraction": float(same_everywhere.mean()),
+        "warnings": warnings,
+    }
+
+
+def validation_summary(
+    per_env_costs: np.ndarray, bound: float, delta: float, *, source: str
+) -> dict[str, Any]:
+    """Held-out (or hardware) evidence: mean cost, its own two-sided interval, consistency.
+
+    ``per_env_costs`` are the posterior's costs on n_test fresh environments (Σ_i q_i C_ij for a
+    held-out matrix, or 0/1 outcomes of trials with policies sampled from q). The interval is
+    Clopper–Pearson for 0/1 outcomes, kl-Chernoff otherwise, at level δ (δ/2 per side).
+    "Consistent" means the interval's lower end does not exceed the certified bound.
+    """
+    x = np.asarray(per_env_costs, dtype=np.float64).reshape(-1)
+    n = int(x.size)
+    binary = bool(np.all((x == 0.0) | (x == 1.0)))
+    mean = float(math.fsum(x.tolist()) / n)
+    half = delta / 2.0
+    if binary:
+        k = round(x.sum())
+        lower = float(bounds.binomial_tail_inv_lower(k, n, half))
+        upper = float(bounds.binomial_tail_inv(k, n, half))
+        method = "Clopper–Pearson, two-sided"
+    else:
+        budget = math.log(1.0 / half) / n
+        lower = float(bounds.kl_inv_lower(mean, budget))
+        upper = float(bounds.kl_inv_upper(mean, budget))
+        method = "kl-Chernoff, two-sided"
+    out: dict[str, Any] = {
+        "source": source,
+        "n_test": n,
+        "emp_cost": mean,
+        "lower": lower,
+        "upper": upper,
+        "delta": float(delta),
+        "method": method,
+        "consistent": bool(lower <= bound),
+    }
+    if binary:
+        out["failures"] = round(x.sum())
+        out["success_rate"] = 1.0 - mean
+    return out
+
+
+def _validation(
+    validation_costs: object,
+    validation_trials: object,
+    q: np.ndarray,
+    bound: float,
+    delta: float,
+) -> dict[str, Any] | None:
+    if validation_costs is None and validation_trials is None:
+        return None
+    if validation_costs is not None and validation_trials is not None:
+        raise InvalidInputError("pass validation_costs or validation_trials, not both")
+    if validation_costs is not None:
+        held = as_cost_matrix(validation_costs, name="validation_costs")
+        if held.m != q.size:
+            raise InvalidInputError(
+                f"validation_costs must have one row per policy ({q.size}), got {held.m}"
+            )
+        return validation_summary(
+            q @ np.asarray(held.costs), bound, delta, source="held-out environments"
+        )
+    trials = as_cost_matrix(validation_trials, name="validation_trials")
+    return validation_summary(
+        np.asarray(trials.costs).reshape(-1), bound, delta, source="trials of the posterior"
+    )
+
+
+def _bound_vs_n(
+    matrix: CostMatrix,
+    prior: np.ndarray,
+    delta: float,
+    objective: str,
+    xi: str,
+    points: int = 6,
+) -> tuple[dict[str, Any], ...]:
+    """The optimised bound on the first N' environments, for a few N' ≤ N (informational).
+
+    Each point is its own certificate at level δ on a prefix of the data; the curve shows how the
+    bound would tighten with more real environments. Skipped for very large problems.
+    """
+    n = matrix.n_envs
+    if matrix.m == 1 or n < 8 or matrix.m * n > 5_000_000:
+        return ()
+    sizes = sorted({round(n * f) for f in np.geomspace(1 / 16, 1, points)} - {0})
+    curve = []
+    for size in sizes:
+        sub = as_cost_matrix(np.asarray(matrix.costs)[:, :size])
+        res = optimize_posterior(sub, prior=prior, delta=delta, objective=objective, xi=xi)
+        curve.append(
+            {"n_envs": size, "bound": res.bounds["kl"], "emp_cost": res.emp_cost, "kl": res.kl}
+        )
+    return tuple(curve)
+
+
+def _split(family: Sequence[str], delta: float) -> dict[str, float]:
+    names = tuple(dict.fromkeys(check_choice(f, "family", FAMILIES) for f in family))
+    if "pac-bayes" not in names:
+        raise InvalidInputError(f"family must include 'pac-bayes', got {list(family)!r}")
+    share = delta / len(names)
+    return {name: share for name in names}
+
+
+def certify(
+    costs: object,
+    *,
+    prior: object = None,
+    delta: float = 0.01,
+    objective: str = "kl",
+    solver: str = "exact",
+    xi: str = "2sqrtn",
+    family: Sequence[str] = ("pac-bayes",),
+    policy_names: Sequence[str] | None = None,
+    env_names: Sequence[str] | None = None,
+    validation_costs: object = None,
+    validation_trials: object = None,
+    comparisons: Mapping[str, Any] | None = None,
+    inputs: Mapping[str, Any] | None = None,
+    provenance: Mapping[str, Any] | None = None,
+    created: str | None = None,
+    bound_vs_n: bool = True,
+    solver_options: Mapping[str, Any] | None = None,
+) -> Certificate:
+    """Certify the best posterior over m policies from their m×N cost matrix.
+
+    Guarantee: with probability ≥ 1 − δ over the i.i.d. draw of the N environments (from the
+    deployment distribution), a policy drawn from the returned posterior has expected cost at most
+    ``certificate.bound`` on a new environment — provided the prior was fixed before the
+    environments were seen and costs lie in [0, 1].
+
+    ``validation_costs`` (m×N_test, fresh environments never used for the bound) or
+    ``validation_trials`` (0/1 or [0, 1] outcomes of the deployed posterior, e.g. hardware) add
+    held-out evidence with its own interval. ``comparisons`` (e.g. the data-splitting baseline),
+    ``inputs`` (file paths and hashes, for ``verify``) and ``provenance`` (config, prior hashes)
+    are recorded as given. ``created`` defaults to now (UTC); pass it for reproducible output.
+    """
+    delta = float(check_delta(delta))
+    objective = check_choice(objective, "objective", OBJECTIVES)
+    solver = check_choice(solver, "solver", SOLVERS)
+    xi = check_choice(xi, "xi", XI_CHOICES)
+    matrix = as_cost_matrix(costs, policy_names=policy_names, env_names=env_names)
+    split = _split(family, delta)
+    common: dict[str, Any] = {
+        "n_envs": matrix.n_envs,
+        "m": matrix.m,
+        "objective": objective,
+        "xi": xi,
+        "family": tuple(split),
+        "costs_binary": matrix.binary,
+        "policy_names": matrix.policy_names,
+        "created": created or utc_now(),
+        "inputs": _inputs(matrix, inputs),
+        "comparisons": dict(comparisons or {}),
+        "provenance": dict(provenance or {}),
+        "environment": environment_info(),
+        "settings": {
+            "delta": delta,
+            "objective": objective,
+            "solver": solver,
+            "xi": xi,
+            "family": list(split),
+            "bound_vs_n": bool(bound_vs_n),
+        },
+    }
+    if matrix.m == 1:
+        return _certify_single(matrix, prior, delta, validation_costs, validation_trials, common)
+    prior_vec = _prior(prior, matrix.m)
+    result = optimize_posterior(
+        matrix,
+        prior=prior_vec,
+        delta=split["pac-bayes"],
+        objective=objective,
+        solver=solver,
+        xi=xi,
+        solver_options=solver_options,
+    )
+    pac_bounds = {
+        kind: result.bound_result(kind).to_dict() | {"theorem": _theorem(kind, xi)}
+        for kind in OBJECTIVES
+    }
+    best_kind = min(OBJECTIVES, key=lambda k: result.bounds[k])
+    bound, kind, theorem = (
+        result.bounds[best_kind],
+        f"pac-bayes-{best_kind}",
+        _theorem(best_kind, xi),
+    )
+    occam = occam_bound(matrix, prior_vec, split.get("occam", delta))
+    occam["role"] = "competes (δ split)" if "occam" in split else "information, at its own δ"
+    if "occam" in split and occam["bound"] < bound:
+        bound, kind, theorem = occam["bound"], "occam", occam["theorem"]
+    q = np.asarray(result.q)
+    if kind == "occam":  # the certified object is then the single best policy
+        q = np.zeros(matrix.m)
+        q[occam["policy"]] = 1.0
+    return Certificate(
+        guarantee=guarantee_sentence(
+            bound=bound,
+            delta=delta,
+            n_envs=matrix.n_envs,
+            binary=matrix.binary,
+            single_policy=kind == "occam",
+            sampled=False,
+        ),
+        bound=float(bound),
+        bound_kind=kind,
+        theorem=theorem,
+        vacuous=bool(bound >= 1.0),
+        delta=delta,
+        delta_split=split,
+        emp_cost=float(result.emp_cost) if kind != "occam" else occam["emp_cost"],
+        kl=float(result.kl) if kind != "occam" else 0.0,
+        q=tuple(q.tolist()),
+        prior=tuple(prior_vec.tolist()),
+        bounds=pac_bounds,
+        solver=_solver_info(result),
+        diagnostics=diagnostics(matrix, q, prior_vec),
+        occam=occam,
+        per_policy=_per_policy(matrix, delta),
+        validation=_validation(validation_costs, validation_trials, q, bound, delta),
+        bound_vs_n=_bound_vs_n(matrix, prior_vec, split["pac-bayes"], objective, xi)
+        if bound_vs_n
+        else (),
+        **common,
+    )
+
+
+def _prior(prior: object, m: int) -> np.ndarray:
+    from ._validate import check_probability_vector
+
+    if prior is None:
+        return np.full(m, 1.0 / m)
+    return check_probability_vector(prior, "prior", length=m)
+
+
+def _inputs(matrix: CostMatrix, inputs: Mapping[str, Any] | None) -> dict[str, Any]:
+    record: dict[str, Any] = {
+        "costs": {
+            "content_sha256": matrix.sha256,
+            "shape": [matrix.m, matrix.n_envs],
+        }
+    }
+    if matrix.source is not None:
+        record["costs"].update({"path": matrix.source, "sha256": matrix.source_sha256})
+    for key, value in (inputs or {}).items():
+        record[key] = record.get(key, {}) | dict(value) if isinstance(value, Mapping) else value
+    return record
+
+
+def _solver_info(result: PosteriorResult) -> dict[str, Any]:
+    return {
+        "name": result.solver,
+        "status": result.status,
+        "iterations": result.iterations,
+        "time_s": result.time_s,
+        "optimality_gap": result.optimality_gap,
+        "temperature": result.temperature,
+        "info": dict(result.solver_info),
+    }
+
+
+def _certify_single(
+    matrix: CostMatrix,
+    prior: object,
+    delta: float,
+    validation_costs: object,
+    validation_trials: object,
+    common: dict[str, Any],
+) -> Certificate:
+    """m = 1: the exact test-set bound of one fixed policy (PAC-Bayes adds nothing)."""
+    if prior is not None:
+        _prior(prior, 1)
+    row = np.asarray(matrix.costs)[0]
+    result = bounds.test_set_bound(row, delta)
+    q = np.ones(1)
+    return Certificate(
+        guarantee=guarantee_sentence(
+            bound=result.value,
+            delta=delta,
+            n_envs=matrix.n_envs,
+            binary=matrix.binary,
+            single_policy=True,
+            sampled=False,
+        ),
+        bound=float(result.value),
+        bound_kind=result.kind,
+        theorem=result.theorem + " (one fixed policy: the exact test-set bound)",
+        vacuous=bool(result.vacuous),
+        delta=delta,
+        delta_split={result.kind: delta},
+        emp_cost=float(row.mean()),
+        kl=0.0,
+        q=(1.0,),
+        prior=(1.0,),
+        bounds={result.kind: result.to_dict()},
+        solver={"name": "none", "status": "not needed (m = 1)", "iterations": 0, "time_s": 0.0},
+        diagnostics=diagnostics(matrix, q, q),
+        per_policy=_per_policy(matrix, delta),
+        validation=_validation(validation_costs, validation_trials, q, result.value, delta),
+        **common,
+    )
+
+
+def certify_sampled(
+    sampled_costs: object,
+    *,
+    kl: float,
+    delta: float,
+    delta_prime: float,
+    kind: str = "kl",
+    xi: str = "2sqrtn",
+    validation_costs: object = None,
+    comparisons: Mapping[str, Any] | None = None,
+    provenance: Mapping[str, Any] | None = None,
+    created: str | None = None,
+) -> Certificate:
+    """Certify a continuous posterior P from L policies sampled from it (Ren et al. 2020 style).
+
+    ``sampled_costs`` is the L×N matrix of L policies drawn i.i.d. from P (after P was chosen)
+    on the N real environments; ``kl`` is KL(P‖P0) (or an upper bound on it).
+    ``validation_costs`` (L′×N_test) are sampled policies on held-out environments. First the sample
+    convergence bound (Langford & Caruana 2002) bounds the exact empirical cost C_S(P) with
+    probability ≥ 1 − δ′ over the policy samples, then the PAC-Bayes bound is applied at δ:
+    the guarantee holds with probability ≥ 1 − δ − δ′.
+    """
+    matrix = as_cost_matrix(sampled_costs, name="sampled_costs")
+    delta = float(check_delta(delta))
+    delta_prime = float(check_delta(delta_prime, "delta_prime"))
+    if delta + delta_prime >= 1.0:
+        raise InvalidInputError(f"delta + delta_prime must be < 1, got {delta + delta_prime!r}")
+    kl_value = float(check_nonnegative(kl, "kl"))
+    kind = check_choice(kind, "kind", OBJECTIVES)
+    n_samples, n = matrix.m, matrix.n_envs
+    emp_estimate = float(np.asarray(matrix.costs).mean())
+    result = bounds.pac_bayes_sampled(
+        emp_estimate, n_samples, kl_value, n, delta, delta_prime, kind=kind, xi=xi
+    )
+    total = delta + delta_prime
+    sample_bound = bounds.sample_convergence(emp_estimate, n_samples, delta_prime)
+    q = np.full(n_samples, 1.0 / n_samples)
+    return Certificate(
+        guarantee=guarantee_sentence(
+            bound=result.value,
+            delta=total,
+            n_envs=n,
+            binary=matrix.binary,
+            single_policy=False,
+            sampled=True,
+        ),
+        bound=float(result.value),
+        bound_kind=result.kind,
+        theorem=result.theorem,
+        vacuous=bool(result.vacuous),
+        delta=total,
+        delta_split={"pac-bayes": delta, "sample-convergence": delta_prime},
+        n_envs=n,
+        m=n_samples,
+        objective=kind,
+        xi=xi,
+        family=("pac-bayes",),
+        costs_binary=matrix.binary,
+        emp_cost=emp_estimate,
+        kl=kl_value,
+        q=tuple(q.tolist()),
+        prior=(),
+        policy_names=matrix.policy_names,
+        bounds={result.kind: result.to_dict(), sample_bound.kind: sample_bound.to_dict()},
+        solver={"name": "none", "status": "sampled posterior", "iterations": 0, "time_s": 0.0},
+        diagnostics={"warnings": [], "n_samples": n_samples},
+        created=created or utc_now(),
+        inputs={"costs": {"content_sha256": matrix.sha256, "shape": [n_samples, n]}},
+        sampled={
+            "n_samples": n_samples,
+            "emp_cost_estimate": emp_estimate,
+            "emp_cost_bound": sample_bound.value,
+            "delta_prime": delta_prime,
+        },
+        validation=None
+        if validation_costs is None
+        else validation_summary(
+            np.asarray(as_cost_matrix(validation_costs, name="validation_costs").costs).mean(0),
+            result.value,
+            total,
+            source="policies sampled from the posterior on held-out environments",
+        ),
+        comparisons=dict(comparisons or {}),
+        provenance=dict(provenance or {}),
+        environment=environment_info(),
+        settings={"delta": delta, "delta_prime": delta_prime, "kind": kind, "xi": xi},
+    )
+
+
+def data_splitting_baseline(
+    costs_on_rest: object,
+    *,
+    n_prior_envs: int,
+    prior: object = None,
+    delta: float = 0.01,
+    objective: str = "kl",
+) -> dict[str, Any]:
+    """The data-splitting baseline of Veer et al. 2020, for comparison at the same N.
+
+    Of N = n_prior_envs + N_rest real environments, the first ``n_prior_envs`` trained the prior
+    policies (so they are fixed before the rest is seen) and the bound is computed on the
+    remaining N_rest only, whose m×N_rest costs are ``costs_on_rest``.
+    """
+    n_prior = int(check_positive_int(n_prior_envs, "n_prior_envs", minimum=0))
+    matrix = as_cost_matrix(costs_on_rest, name="costs_on_rest")
+    if matrix.m == 1:
+        result = bounds.test_set_bound(np.asarray(matrix.costs)[0], delta)
+        bound, q, emp, kl = result.value, np.ones(1), float(matrix.costs.mean()), 0.0
+    else:
+        res = optimize_posterior(matrix, prior=prior, delta=delta, objective=objective)
+        bound, q, emp, kl = res.bounds["kl"], np.asarray(res.q), res.emp_cost, res.kl
+    return {
+        "name": "data splitting (Veer et al. 2020)",
+        "bound": float(bound),
+        "emp_cost": float(emp),
+        "kl": float(kl),
+        "n_envs_total": n_prior + matrix.n_envs,
+        "n_envs_prior": n_prior,
+        "n_envs_bound": matrix.n_envs,
+        "delta": float(delta),
+        "q": q.tolist(),
+    }

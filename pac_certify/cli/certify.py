@@ -1,0 +1,134 @@
+"""``pac-certify certify COSTS``: certify the best posterior over the policies in a cost file."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shlex
+import sys
+from pathlib import Path
+
+from ._output import emit_json, fmt
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "certify",
+        help="certify the best posterior over m policies from their m×N cost matrix",
+        description="Find the posterior over the policies (rows) with the smallest PAC-Bayes "
+        "bound on the real environments (columns) and print the certificate.",
+    )
+    parser.add_argument("costs", help="cost matrix: .npy, .npz, .csv (wide or long) or .parquet")
+    parser.add_argument("--prior", help="prior q0 (.npy, .csv or .json); default uniform")
+    parser.add_argument("--delta", type=float, default=0.01, help="confidence δ (default 0.01)")
+    parser.add_argument(
+        "--objective", default="kl", choices=("kl", "quadratic", "mcallester"),
+        help="the bound the posterior minimises (default kl)",
+    )  # fmt: skip
+    parser.add_argument("--solver", default="exact", choices=("exact", "rep"))
+    parser.add_argument(
+        "--xi", default="2sqrtn", choices=("2sqrtn", "maurer"),
+        help="log(ξ/δ) term: the paper's 2√N (default) or Maurer's exact ξ(N)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--family", default="pac-bayes",
+        help="bound families to choose from, comma-separated (e.g. pac-bayes,occam); "
+        "δ is split evenly across them",
+    )  # fmt: skip
+    parser.add_argument(
+        "--validation", help="held-out cost matrix (same policies, fresh environments)"
+    )
+    parser.add_argument("--out", help="folder to write certificate.json (and reports) into")
+    parser.add_argument("--created", help="timestamp to record (default: now, UTC)")
+    parser.add_argument("--json", action="store_true", help="print the certificate as JSON")
+    parser.set_defaults(handler=run)
+
+
+def _relative(path: str, out: Path | None) -> str:
+    if out is None:
+        return str(Path(path))
+    return os.path.relpath(Path(path).resolve(), out.resolve())
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..certify import certify
+    from ..costs import file_sha256, load_costs, load_prior
+
+    matrix = load_costs(args.costs)
+    out = Path(args.out) if args.out else None
+    inputs: dict[str, dict[str, object]] = {
+        "costs": {"path": _relative(args.costs, out), "sha256": file_sha256(args.costs)}
+    }
+    prior = None
+    if args.prior:
+        prior = load_prior(args.prior, m=matrix.m, policy_names=matrix.policy_names)
+        inputs["prior"] = {"path": _relative(args.prior, out), "sha256": file_sha256(args.prior)}
+    validation = None
+    if args.validation:
+        validation = load_costs(args.validation)
+        inputs["validation"] = {
+            "path": _relative(args.validation, out),
+            "sha256": file_sha256(args.validation),
+        }
+    command = shlex.join(["pac-certify", *sys.argv[1:]]) if sys.argv else "pac-certify certify"
+    cert = certify(
+        matrix,
+        prior=prior,
+        delta=args.delta,
+        objective=args.objective,
+        solver=args.solver,
+        xi=args.xi,
+        family=[f.strip() for f in args.family.split(",") if f.strip()],
+        validation_costs=None if validation is None else validation.costs,
+        inputs=inputs,
+        provenance={"command": command},
+        created=args.created,
+    )
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        cert.to_json(out / "certificate.json")
+    if args.json:
+        emit_json(cert.to_dict())
+        return 0
+    print(summary(cert))
+    if out is not None:
+        print(f"wrote {out / 'certificate.json'}")
+    return 0
+
+
+def summary(cert) -> str:
+    """A short human-readable account of a certificate."""
+    lines = [
+        f"bound B = {fmt(cert.bound, 5)}  ({cert.bound_kind}, δ = {fmt(cert.delta, 3)}, "
+        f"N = {cert.n_envs}, m = {cert.m})",
+        f"empirical cost {fmt(cert.emp_cost, 5)}   KL(q‖q0) {fmt(cert.kl, 5)}   "
+        f"effective policies 1/Σq² {fmt(cert.effective_policies, 4)}",
+    ]
+    if cert.costs_binary and not cert.vacuous:
+        lines.append(f"guaranteed success rate ≥ {1 - cert.bound:.2%}")
+    others = ", ".join(
+        f"{k.removeprefix('pac-bayes-')} {fmt(v['value'], 5)}" for k, v in cert.bounds.items()
+    )
+    lines.append(f"all bounds at q: {others}")
+    if cert.occam is not None:
+        o = cert.occam
+        lines.append(
+            f"best single policy (Occam, {o['role']}): {o['policy_name']} "
+            f"bound {fmt(o['bound'], 5)}"
+        )
+    weights = sorted(enumerate(cert.q), key=lambda t: -t[1])[:5]
+    top = ", ".join(f"{cert.policy_names[i]}: {w:.3f}" for i, w in weights if w > 0)
+    lines.append(f"top policies: {top}")
+    if cert.validation:
+        v = cert.validation
+        lines.append(
+            f"held-out cost {fmt(v['emp_cost'], 5)} on {v['n_test']} envs "
+            f"[{fmt(v['lower'], 4)}, {fmt(v['upper'], 4)}]"
+            + ("" if v["consistent"] else "  INCONSISTENT with the bound")
+        )
+    solver = cert.solver
+    lines.append(f"solver {solver['name']} ({solver['status']}) in {solver['time_s'] * 1e3:.1f} ms")
+    for warning in cert.diagnostics.get("warnings", []):
+        lines.append(f"warning: {warning}")
+    lines.append(cert.guarantee)
+    return "\n".join(lines)

@@ -1,0 +1,132 @@
+"""The exact posterior solver: a certified 1-D search over the Gibbs family q_λ ∝ q0·exp(−λC).
+
+For per-policy empirical costs C ∈ [0, 1]^m and a prior q0, the posteriors that minimise
+KL(q‖q0) at a given empirical cost Cq are exactly the Gibbs posteriors (the Donsker–Varadhan
+variational formula), λ ∈ [0, ∞], with λ = ∞ the prior restricted to argmin C. Along that family
+Cq decreases and KL increases with λ, and dKL/d(Cq) = −λ. Any bound that increases in both Cq
+and KL is minimised on this family, so the search over λ (``pac_certify.frontier``) is exact.
+
+Policies with the same empirical cost always get weights proportional to their prior, so the
+family is computed on the distinct cost levels only (for 0/1 costs on N environments there are at
+most N + 1 of them, whatever m is). Everything is O(m log m) to prepare and O(#levels) per λ,
+with a stable log-sum-exp.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.special import logsumexp
+
+from .frontier import FrontierPoint, FrontierSearch, minimize_on_frontier
+
+__all__ = ["GibbsFamily", "solve_exact"]
+
+
+@dataclass(frozen=True)
+class GibbsFamily:
+    """The Gibbs posteriors of one problem, on the distinct cost levels of the prior's support."""
+
+    levels: np.ndarray  # distinct per-policy costs on supp(q0), ascending
+    log_mass: np.ndarray  # log of the prior mass of each level
+    level_of: np.ndarray  # level index of each policy in the support
+    support: np.ndarray  # indices of the policies with q0 > 0
+    log_prior: np.ndarray  # log q0 on the support
+    m: int
+
+    @classmethod
+    def build(cls, means: np.ndarray, prior: np.ndarray) -> GibbsFamily:
+        support = np.flatnonzero(prior > 0.0)
+        levels, level_of = np.unique(means[support], return_inverse=True)
+        mass = np.bincount(level_of, weights=prior[support], minlength=levels.size)
+        return cls(levels, np.log(mass), level_of, support, np.log(prior[support]), means.size)
+
+    @property
+    def spread(self) -> float:
+        """max − min of the support's costs (0 when the frontier is a single point)."""
+        return float(self.levels[-1] - self.levels[0])
+
+    def _level_weights(self, lam: float) -> tuple[np.ndarray, float]:
+        """Gibbs weights of the levels and log Z(λ) relative to the cheapest level."""
+        if math.isinf(lam):
+            w = np.zeros(self.levels.size)
+            w[0] = 1.0
+            return w, float(self.log_mass[0])
+        a = self.log_mass - lam * (self.levels - self.levels[0])
+        lse = float(logsumexp(a))
+        return np.exp(a - lse), lse
+
+    def point(self, lam: float, objective: Callable[[np.ndarray, np.ndarray], np.ndarray]):
+        """Frontier point at temperature λ: (λ, Cq_λ, KL(q_λ‖q0), slope λ, objective value)."""
+        w, lse = self._level_weights(lam)
+        gaps = self.levels - self.levels[0]
+        excess = float(w @ gaps)
+        emp = float(self.levels[0] + excess)
+        # KL(q_λ‖q0) = Σ w (log w − log mass) = −λ·(Cq − c_min) − log Z   (Donsker–Varadhan)
+        kl = -float(self.log_mass[0]) if math.isinf(lam) else max(-lam * excess - lse, 0.0)
+        value = float(objective(np.array([emp]), np.array([kl]))[0])
+        return FrontierPoint(lam, emp, kl, lam, value)
+
+    def posterior(self, lam: float) -> np.ndarray:
+        """q_λ over all m policies (zeros outside the prior's support)."""
+        w, _ = self._level_weights(lam)
+        q = np.zeros(self.m)
+        # within a level, q is proportional to the prior: q_i = w_level · q0_i / mass_level
+        q[self.support] = w[self.level_of] * np.exp(self.log_prior - self.log_mass[self.level_of])
+        return q
+
+
+def _split(ta: float, tb: float) -> float:
+    if ta == 0.0:
+        return tb / 8.0
+    if math.isinf(tb):
+        return ta * 8.0
+    mid = math.sqrt(ta) * math.sqrt(tb)
+    return mid if ta < mid < tb else 0.5 * (ta + tb)
+
+
+@dataclass(frozen=True)
+class ExactSolution:
+    q: np.ndarray
+    lam: float
+    search: FrontierSearch
+
+
+def solve_exact(
+    means: np.ndarray,
+    prior: np.ndarray,
+    objective: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    *,
+    atol: float = 1e-12,
+    max_evaluations: int = 400,
+) -> ExactSolution:
+    """Globally minimise ``objective(Cq, KL(q‖q0))`` over the simplex (to ``atol``).
+
+    ``objective`` must be increasing in both arguments and vectorised over arrays.
+    """
+    family = GibbsFamily.build(means, prior)
+    if family.levels.size == 1:  # every supported policy costs the same: nothing to learn
+        point = family.point(0.0, objective)
+        return ExactSolution(family.posterior(0.0), 0.0, FrontierSearch(point, 1, 0.0, True))
+    gaps = np.diff(family.levels)
+    lam_lo = 1e-3 / family.spread
+    # beyond lam_hi every level but the cheapest has relative weight < e^-50
+    lam_hi = (50.0 + float(family.log_mass.max() - family.log_mass[0])) / float(gaps.min())
+    n_grid = int(min(max(3 * math.log10(max(lam_hi / lam_lo, 10.0)), 8), 60))
+    grid = np.geomspace(lam_lo, max(lam_hi, 2 * lam_lo), n_grid)
+    initial = [family.point(t, objective) for t in (0.0, *grid.tolist(), math.inf)]
+    search = minimize_on_frontier(
+        lambda t: family.point(t, objective),
+        objective,
+        initial,
+        _split,
+        atol=atol,
+        max_evaluations=max_evaluations,
+    )
+    search = FrontierSearch(
+        search.best, search.evaluations + len(initial), search.gap, search.converged
+    )
+    return ExactSolution(family.posterior(search.best.t), search.best.t, search)

@@ -1,0 +1,261 @@
+"""Posterior optimisation: the q over m prior policies with the smallest PAC-Bayes bound.
+
+This is the paper's Alg. 1, line 7 (eq. (11)): given the m×N cost matrix C of the prior policies
+on N real environments and the prior q0 (fixed before the real environments were seen),
+
+    q* = argmin_q  B(Cq, KL(q‖q0); N, δ)     over the probability simplex,
+
+where B is the PAC-Bayes-kl bound (``objective="kl"``, Maurer/Seeger), the paper's quadratic bound
+(``"quadratic"``, eq. (3)-(4)) or McAllester's (``"mcallester"``). Two solvers:
+
+- ``"exact"`` (default): certified global search over the Gibbs family q_λ ∝ q0·exp(−λC), which
+  contains every minimiser (``pac_certify.gibbs``);
+- ``"rep"``: relative entropy programs in CVXPY solved with Clarabel (``pac_certify.rep``).
+
+Whatever the solver returns, the reported numbers are recomputed from the returned q with
+``pac_certify.bounds``, with the empirical cost and the KL rounded *up*, so the reported bound can
+never be lower than what q certifies. Guarantee (for the minimiser or any other q): with
+probability ≥ 1 − δ over the i.i.d. draw of the N environments, the expected cost on a new
+environment of a policy drawn from q is at most ``bound`` — simultaneously for all q, which is
+what makes optimising q on the same data legitimate.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+from . import bounds
+from ._validate import (
+    check_choice,
+    check_delta,
+    check_in_unit_interval,
+    check_positive_int,
+    check_probability_vector,
+)
+from .costs import CostMatrix, as_cost_matrix
+from .errors import InvalidInputError
+
+__all__ = ["OBJECTIVES", "SOLVERS", "PosteriorResult", "certified_emp_cost", "optimize_posterior"]
+
+OBJECTIVES = ("kl", "quadratic", "mcallester")
+SOLVERS = ("exact", "rep")
+XI_CHOICES = ("2sqrtn", "maurer")
+
+_BOUND_FUNCTIONS = {
+    "kl": bounds.pac_bayes_kl,
+    "quadratic": bounds.pac_bayes_quadratic,
+    "mcallester": bounds.pac_bayes_mcallester,
+}
+_U = 2.0**-53  # unit roundoff of float64
+
+
+@dataclass(frozen=True)
+class PosteriorResult:
+    """The optimised posterior and everything it certifies.
+
+    ``bound`` is the ``objective``'s bound at ``q``; ``bounds`` holds every kind at the same q and
+    δ (they all follow from one PAC-Bayes inequality, so the smallest — always ``kl`` — is valid).
+    ``emp_cost`` and ``kl`` are upper bounds on Cq and KL(q‖q0) (rounded up from exact sums).
+    """
+
+    q: np.ndarray
+    bound: float
+    objective: str
+    emp_cost: float
+    kl: float
+    n_envs: int
+    delta: float
+    xi: str
+    bounds: Mapping[str, float]
+    solver: str
+    status: str
+    iterations: int
+    time_s: float
+    temperature: float | None = None
+    optimality_gap: float = 0.0
+    solver_info: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def m(self) -> int:
+        return int(self.q.size)
+
+    @property
+    def effective_policies(self) -> float:
+        """1 / Σ q_i² — how many policies the posterior effectively spreads over."""
+        return float(1.0 / np.dot(self.q, self.q))
+
+    @property
+    def vacuous(self) -> bool:
+        return self.bound >= 1.0
+
+    def bound_result(self, kind: str | None = None) -> bounds.BoundResult:
+        """The bound of ``kind`` (default: the objective) at q as a ``bounds.BoundResult``."""
+        kind = check_choice(kind or self.objective, "kind", OBJECTIVES)
+        return bounds.pac_bayes_bound(
+            self.emp_cost, self.kl, self.n_envs, self.delta, kind=kind, xi=self.xi
+        )
+
+    def top_policies(self, k: int = 5) -> list[tuple[int, float]]:
+        """The k policies with the largest posterior weight, as (index, weight)."""
+        order = np.argsort(-self.q, kind="stable")[:k]
+        return [(int(i), float(self.q[i])) for i in order if self.q[i] > 0.0]
+
+
+def _as_means(
+    costs: object, n_envs: object
+) -> tuple[np.ndarray, np.ndarray, int, CostMatrix | None]:
+    """Per-policy mean costs (nearest) and their certified upper bounds, plus N."""
+    if isinstance(costs, CostMatrix) or np.ndim(costs) == 2:
+        matrix = as_cost_matrix(costs)
+        n = matrix.n_envs
+        if n_envs is not None and int(check_positive_int(n_envs, "n_envs")) != n:
+            raise InvalidInputError(
+                f"n_envs={n_envs!r} disagrees with the cost matrix's {n} columns"
+            )
+        sums = np.sum(matrix.costs, axis=1)
+        # Σ of N floats in [0, 1]: exact for 0/1 costs, else |error| ≤ γ_N · Σ (Higham, Thm 4.2)
+        rel = 0.0 if matrix.binary else 1.01 * n * _U
+        sums_up = np.nextafter(sums * (1.0 + rel), np.inf) if rel else sums
+        # a correctly rounded quotient moved up one ulp is ≥ the exact quotient
+        return sums / n, np.nextafter(sums_up / n, np.inf), n, matrix
+    if np.ndim(costs) != 1:
+        raise InvalidInputError(
+            f"costs must be an m×N matrix or a vector of m mean costs, got shape {np.shape(costs)}"
+        )
+    if n_envs is None:
+        raise InvalidInputError(
+            "costs is a vector of per-policy mean costs: pass n_envs (the number of "
+            "environments each mean was computed on), or pass the m×N matrix"
+        )
+    means = check_in_unit_interval(costs, "costs")
+    return means, means, int(check_positive_int(n_envs, "n_envs")), None
+
+
+def certified_emp_cost(q: np.ndarray, means_upper: np.ndarray) -> float:
+    """An upper bound on Σ q_i·C_i from per-policy upper means (exact sum, then rounded up)."""
+    total = math.fsum((q * means_upper).tolist())  # each product has relative error ≤ u
+    mass = math.fsum(q.tolist())
+    emp = float(np.nextafter(total / mass * (1.0 + 4 * _U), np.inf))
+    return min(emp, 1.0)
+
+
+def optimize_posterior(
+    costs: object,
+    *,
+    prior: object = None,
+    delta: float,
+    objective: str = "kl",
+    solver: str = "exact",
+    n_envs: int | None = None,
+    xi: str = "2sqrtn",
+    solver_options: Mapping[str, Any] | None = None,
+) -> PosteriorResult:
+    """Find the posterior q over the m policies that minimises the ``objective`` bound.
+
+    Parameters
+    ----------
+    costs:
+        The m×N cost matrix (entries in [0, 1]) or a length-m vector of per-policy mean costs
+        together with ``n_envs``.
+    prior:
+        q0, fixed before the real environments were seen; default uniform. Zero entries are
+        allowed (those policies get q_i = 0).
+    delta:
+        Confidence parameter in (0, 1).
+    objective:
+        ``"kl"`` (tightest), ``"quadratic"`` (the paper's eq. (11)) or ``"mcallester"``.
+    solver:
+        ``"exact"`` (Gibbs-family search, default) or ``"rep"`` (CVXPY + Clarabel).
+    xi:
+        ``"2sqrtn"`` (the paper's log(2√N/δ) term) or ``"maurer"`` (Maurer's exact ξ(N)).
+    solver_options:
+        For ``"rep"``: passed to CVXPY's ``Problem.solve`` (e.g. Clarabel tolerances). For
+        ``"exact"``: the search's ``atol`` and ``max_evaluations``.
+    """
+    objective = check_choice(objective, "objective", OBJECTIVES)
+    solver = check_choice(solver, "solver", SOLVERS)
+    xi = check_choice(xi, "xi", XI_CHOICES)
+    delta = float(check_delta(delta))
+    means, means_upper, n, _ = _as_means(costs, n_envs)
+    if means.ndim != 1:
+        raise InvalidInputError(f"costs must describe m policies, got shape {means.shape}")
+    m = means.size
+    q0 = (
+        np.full(m, 1.0 / m) if prior is None else check_probability_vector(prior, "prior", length=m)
+    )
+    bound_fn = _BOUND_FUNCTIONS[objective]
+
+    def f(emp: np.ndarray, kl: np.ndarray) -> np.ndarray:
+        return np.asarray(bound_fn(np.clip(emp, 0.0, 1.0), kl, n, delta, xi=xi), dtype=float)
+
+    start = time.perf_counter()
+    options = dict(solver_options or {})
+    if solver == "exact":
+        from .gibbs import solve_exact
+
+        exact = solve_exact(means, q0, f, **options)
+        q, status, iterations = exact.q, "optimal" if exact.search.converged else "max_evaluations"
+        iterations, temperature = exact.search.evaluations, exact.lam
+        gap, info = exact.search.gap, {"temperature": exact.lam}
+    else:
+        from .rep import solve_rep
+
+        rep = solve_rep(means, q0, f, bounds.kl_categorical, solver_options=options)
+        q, iterations, temperature = rep.q, rep.iterations, None
+        status = "optimal" if rep.search.converged else "max_solves"
+        gap, info = rep.search.gap, {"tau": rep.tau, "solves": rep.solves, "backend": "CLARABEL"}
+    elapsed = time.perf_counter() - start
+    return _certify_q(
+        q, q0, means_upper, n, delta, objective, xi, solver, status, iterations, elapsed,
+        temperature, gap, info,
+    )  # fmt: skip
+
+
+def _certify_q(
+    q: np.ndarray,
+    q0: np.ndarray,
+    means_upper: np.ndarray,
+    n: int,
+    delta: float,
+    objective: str,
+    xi: str,
+    solver: str,
+    status: str,
+    iterations: int,
+    elapsed: float,
+    temperature: float | None,
+    gap: float,
+    info: Mapping[str, Any],
+) -> PosteriorResult:
+    """Recompute every reported number from q alone (the solver's own values are discarded)."""
+    q = np.clip(np.asarray(q, dtype=np.float64), 0.0, None)
+    q = q / math.fsum(q.tolist())
+    q.setflags(write=False)
+    emp = certified_emp_cost(q, means_upper)
+    kl = float(bounds.kl_categorical(q, q0))
+    values = {kind: float(fn(emp, kl, n, delta, xi=xi)) for kind, fn in _BOUND_FUNCTIONS.items()}
+    return PosteriorResult(
+        q=q,
+        bound=values[objective],
+        objective=objective,
+        emp_cost=emp,
+        kl=kl,
+        n_envs=n,
+        delta=delta,
+        xi=xi,
+        bounds=MappingProxyType(values),
+        solver=solver,
+        status=status,
+        iterations=int(iterations),
+        time_s=float(elapsed),
+        temperature=temperature,
+        optimality_gap=float(gap),
+        solver_info=MappingProxyType(dict(info)),
+    )
