@@ -403,11 +403,11 @@ def _inputs(matrix: CostMatrix, inputs: Mapping[str, Any] | None) -> dict[str, A
 
 
 def _solver_info(result: PosteriorResult) -> dict[str, Any]:
+    # no wall-clock times here: the same inputs must give a byte-identical certificate
     return {
         "name": result.solver,
         "status": result.status,
         "iterations": result.iterations,
-        "time_s": result.time_s,
         "optimality_gap": result.optimality_gap,
         "temperature": result.temperature,
         "info": dict(result.solver_info),
@@ -448,7 +448,7 @@ def _certify_single(
         q=(1.0,),
         prior=(1.0,),
         bounds={result.kind: result.to_dict()},
-        solver={"name": "none", "status": "not needed (m = 1)", "iterations": 0, "time_s": 0.0},
+        solver={"name": "none", "status": "not needed (m = 1)", "iterations": 0},
         diagnostics=diagnostics(matrix, q, q),
         per_policy=_per_policy(matrix, delta),
         validation=_validation(validation_costs, validation_trials, q, result.value, delta),
@@ -520,7 +520,7 @@ def certify_sampled(
         prior=(),
         policy_names=matrix.policy_names,
         bounds={result.kind: result.to_dict(), sample_bound.kind: sample_bound.to_dict()},
-        solver={"name": "none", "status": "sampled posterior", "iterations": 0, "time_s": 0.0},
+        solver={"name": "none", "status": "sampled posterior", "iterations": 0},
         diagnostics={"warnings": [], "n_samples": n_samples},
         created=created or utc_now(),
         inputs={"costs": {"content_sha256": matrix.sha256, "shape": [n_samples, n]}},

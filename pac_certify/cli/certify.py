@@ -6,6 +6,7 @@ import argparse
 import os
 import shlex
 import sys
+import time
 from pathlib import Path
 
 from ._output import emit_json, fmt
@@ -70,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
             "path": _relative(args.validation, out),
             "sha256": file_sha256(args.validation),
         }
+    started = time.perf_counter()
     command = shlex.join(["pac-certify", *sys.argv[1:]]) if sys.argv else "pac-certify certify"
     cert = certify(
         matrix,
@@ -84,19 +86,20 @@ def run(args: argparse.Namespace) -> int:
         provenance={"command": command},
         created=args.created,
     )
+    elapsed = time.perf_counter() - started
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         cert.to_json(out / "certificate.json")
     if args.json:
         emit_json(cert.to_dict())
         return 0
-    print(summary(cert))
+    print(summary(cert, elapsed))
     if out is not None:
         print(f"wrote {out / 'certificate.json'}")
     return 0
 
 
-def summary(cert) -> str:
+def summary(cert, elapsed: float | None = None) -> str:
     """A short human-readable account of a certificate."""
     lines = [
         f"bound B = {fmt(cert.bound, 5)}  ({cert.bound_kind}, δ = {fmt(cert.delta, 3)}, "
@@ -127,7 +130,8 @@ def summary(cert) -> str:
             + ("" if v["consistent"] else "  INCONSISTENT with the bound")
         )
     solver = cert.solver
-    lines.append(f"solver {solver['name']} ({solver['status']}) in {solver['time_s'] * 1e3:.1f} ms")
+    runtime = "" if elapsed is None else f" in {elapsed * 1e3:.0f} ms"
+    lines.append(f"solver {solver['name']} ({solver['status']}){runtime}")
     for warning in cert.diagnostics.get("warnings", []):
         lines.append(f"warning: {warning}")
     lines.append(cert.guarantee)
