@@ -1,0 +1,80 @@
+"""The published JSON Schema of ``certificate.json`` and the upgrade path between its versions.
+
+``certificate.schema.json`` (JSON Schema draft 2020-12) describes schema_version 1.0. When the
+format changes, the new version gets its own schema file and ``UPGRADES`` gains one step that
+turns a dict of the old version into the next one, so every older certificate stays readable:
+``upgrade(data)`` applies the steps in turn up to ``CURRENT``. Standard library only (``validate``
+needs ``jsonschema``, from the ``test`` extra).
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+from pac_certify.certificate import SCHEMA_VERSION
+from pac_certify.errors import InvalidInputError
+
+__all__ = ["CURRENT", "SCHEMA_PATH", "UPGRADES", "load_schema", "upgrade", "validate"]
+
+CURRENT = SCHEMA_VERSION
+SCHEMA_PATH = Path(__file__).with_name("certificate.schema.json")
+
+Step = Callable[[dict[str, Any]], dict[str, Any]]
+# old version -> (the version it upgrades to, the function doing it). Empty while 1.0 is the only
+# version ever written.
+UPGRADES: Mapping[str, tuple[str, Step]] = MappingProxyType({})
+
+
+def load_schema() -> dict[str, Any]:
+    """The JSON Schema of the current certificate version, as a dict."""
+    return json.loads(SCHEMA_PATH.read_text(encoding="utf-8"))
+
+
+def upgrade(
+    data: Mapping[str, Any], *, steps: Mapping[str, tuple[str, Step]] | None = None
+) -> dict[str, Any]:
+    """A copy of the certificate dict ``data`` brought to the ``CURRENT`` schema version.
+
+    ``steps`` defaults to ``UPGRADES``. An unknown or missing ``schema_version`` raises
+    ``InvalidInputError`` naming it.
+    """
+    if not isinstance(data, Mapping):
+        raise InvalidInputError(f"a certificate must be a JSON object, got {type(data).__name__}")
+    steps = UPGRADES if steps is None else steps
+    out = copy.deepcopy(dict(data))
+    seen: list[str] = []
+    while True:
+        version = out.get("schema_version")
+        if version == CURRENT:
+            return out
+        if not isinstance(version, str) or version not in steps or version in seen:
+            known = ", ".join([*steps, CURRENT])
+            raise InvalidInputError(
+                f"certificate schema_version {version!r} is not one this pac-certify reads "
+                f"(known: {known})"
+            )
+        seen.append(version)
+        target, step = steps[version]
+        out = step(out)
+        out["schema_version"] = target
+
+
+def validate(data: Mapping[str, Any]) -> None:
+    """Check ``data`` against the schema; ``InvalidInputError`` names the first violation."""
+    try:
+        import jsonschema
+    except ImportError as exc:  # pragma: no cover - depends on the installed extras
+        raise ImportError(
+            "validating against the JSON Schema needs jsonschema: pip install 'pac-certify[test]'"
+        ) from exc
+    validator = jsonschema.Draft202012Validator(load_schema())
+    errors = sorted(validator.iter_errors(data), key=lambda e: list(e.absolute_path))
+    if errors:
+        first = errors[0]
+        where = "/".join(str(p) for p in first.absolute_path) or "(top level)"
+        raise InvalidInputError(f"certificate does not match the schema at {where}: {first.message}")
