@@ -52,50 +52,80 @@ def _relative(path: str, out: Path | None) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..certify import certify
-    from ..costs import file_sha256, load_costs, load_prior
-
-    matrix = load_costs(args.costs)
-    out = Path(args.out) if args.out else None
-    inputs: dict[str, dict[str, object]] = {
-        "costs": {"path": _relative(args.costs, out), "sha256": file_sha256(args.costs)}
-    }
-    prior = None
-    if args.prior:
-        prior = load_prior(args.prior, m=matrix.m, policy_names=matrix.policy_names)
-        inputs["prior"] = {"path": _relative(args.prior, out), "sha256": file_sha256(args.prior)}
-    validation = None
-    if args.validation:
-        validation = load_costs(args.validation)
-        inputs["validation"] = {
-            "path": _relative(args.validation, out),
-            "sha256": file_sha256(args.validation),
-        }
-    started = time.perf_counter()
-    command = shlex.join(["pac-certify", *sys.argv[1:]]) if sys.argv else "pac-certify certify"
-    cert = certify(
-        matrix,
-        prior=prior,
+    return certify_file(
+        args.costs,
+        prior=args.prior,
+        validation=args.validation,
+        out=args.out,
         delta=args.delta,
         objective=args.objective,
         solver=args.solver,
         xi=args.xi,
         family=[f.strip() for f in args.family.split(",") if f.strip()],
-        validation_costs=None if validation is None else validation.costs,
+        created=args.created,
+        as_json=args.json,
+    )
+
+
+def certify_file(
+    costs: str | Path,
+    *,
+    prior: str | Path | None = None,
+    validation: str | Path | None = None,
+    out: str | Path | None = None,
+    delta: float = 0.01,
+    objective: str = "kl",
+    solver: str = "exact",
+    xi: str = "2sqrtn",
+    family: list[str] | None = None,
+    created: str | None = None,
+    as_json: bool = False,
+) -> int:
+    """Certify a cost file, print the summary (or JSON), write the certificate into ``out``."""
+    from ..certify import certify
+    from ..costs import file_sha256, load_costs, load_prior
+
+    matrix = load_costs(costs)
+    out_dir = Path(out) if out else None
+    inputs: dict[str, dict[str, object]] = {
+        "costs": {"path": _relative(str(costs), out_dir), "sha256": file_sha256(costs)}
+    }
+    prior_vec = None
+    if prior:
+        prior_vec = load_prior(prior, m=matrix.m, policy_names=matrix.policy_names)
+        inputs["prior"] = {"path": _relative(str(prior), out_dir), "sha256": file_sha256(prior)}
+    held_out = None
+    if validation:
+        held_out = load_costs(validation)
+        inputs["validation"] = {
+            "path": _relative(str(validation), out_dir),
+            "sha256": file_sha256(validation),
+        }
+    started = time.perf_counter()
+    command = shlex.join(["pac-certify", *sys.argv[1:]]) if sys.argv else "pac-certify certify"
+    cert = certify(
+        matrix,
+        prior=prior_vec,
+        delta=delta,
+        objective=objective,
+        solver=solver,
+        xi=xi,
+        family=family or ["pac-bayes"],
+        validation_costs=None if held_out is None else held_out.costs,
         inputs=inputs,
         provenance={"command": command},
-        created=args.created,
+        created=created,
     )
     elapsed = time.perf_counter() - started
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        cert.to_json(out / "certificate.json")
-    if args.json:
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        cert.to_json(out_dir / "certificate.json")
+    if as_json:
         emit_json(cert.to_dict())
         return 0
     print(summary(cert, elapsed))
-    if out is not None:
-        print(f"wrote {out / 'certificate.json'}")
+    if out_dir is not None:
+        print(f"wrote {out_dir / 'certificate.json'}")
     return 0
 
 
