@@ -201,7 +201,7 @@ def optimize_posterior(
         from .gibbs import solve_exact
 
         exact = solve_exact(means, q0, f, **options)
-        q, status, iterations = exact.q, "optimal" if exact.search.converged else "max_evaluations"
+        q, status = exact.q, "optimal" if exact.search.converged else "max_evaluations"
         iterations, temperature = exact.search.evaluations, exact.lam
         gap, info = exact.search.gap, {"temperature": exact.lam}
     else:
