@@ -42,7 +42,11 @@ def __getattr__(name: str) -> Any:
     module_name = _LAZY[name]
     if module_name is None:
         return importlib.import_module(f".{name}", __name__)
-    return getattr(importlib.import_module(f".{module_name}", __name__), name)
+    value = getattr(importlib.import_module(f".{module_name}", __name__), name)
+    # importing the submodule `certify` binds the module to this package's attribute `certify`;
+    # bind the function instead, so `from pac_certify import certify` gives the function
+    globals()[name] = value
+    return value
 
 
 def __dir__() -> list[str]:
