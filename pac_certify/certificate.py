@@ -13,6 +13,7 @@ import json
 import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields
+from decimal import ROUND_CEILING, ROUND_FLOOR, Decimal
 from pathlib import Path
 from typing import Any
 
@@ -51,19 +52,31 @@ def guarantee_sentence(
         else "a policy drawn from the posterior (the distribution over policies this "
         "certificate describes)"
     )
-    confidence = f"{1.0 - delta:.6g}"
+    # never state more than the numbers support: B rounded up, 1 − δ and 1 − B rounded down,
+    # from the decimal digits the JSON stores (repr)
+    confidence = _decimal_text(Decimal(1) - Decimal(repr(delta)), 6, ROUND_FLOOR)
+    shown_bound = (
+        _decimal_text(Decimal(repr(bound)), 4, ROUND_CEILING) if math.isfinite(bound) else "∞"
+    )
     sentence = (
         f"With probability at least {confidence} (δ = {delta:.3g}) over the draw of the "
-        f"N = {n_envs} real environments, {who} has expected cost at most B = {bound:.4f} on a "
+        f"N = {n_envs} real environments, {who} has expected cost at most B = {shown_bound} on a "
         "new environment from the same distribution"
     )
     if sampled:
         sentence += " (the empirical cost being estimated from sampled policies, as stated below)"
     if binary and bound < 1.0:
-        sentence += f", i.e. a success rate of at least {1.0 - bound:.2%}"
+        success = ((1 - Decimal(repr(bound))) * 100).quantize(Decimal("0.01"), ROUND_FLOOR)
+        sentence += f", i.e. a success rate of at least {success}%"
     if bound >= 1.0:
         sentence += "; this bound is vacuous (B ≥ 1): it guarantees nothing"
     return sentence + "."
+
+
+def _decimal_text(value: Decimal, decimals: int, rounding: str) -> str:
+    """``value`` with at most ``decimals`` decimals, rounded in the direction ``rounding``."""
+    text = f"{value.quantize(Decimal(1).scaleb(-decimals), rounding=rounding):f}"
+    return text.rstrip("0").rstrip(".") if "." in text else text
 
 
 @dataclass(frozen=True)

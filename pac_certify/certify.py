@@ -466,6 +466,7 @@ def certify_sampled(
     xi: str = "2sqrtn",
     validation_costs: object = None,
     comparisons: Mapping[str, Any] | None = None,
+    inputs: Mapping[str, Any] | None = None,
     provenance: Mapping[str, Any] | None = None,
     created: str | None = None,
 ) -> Certificate:
@@ -476,7 +477,8 @@ def certify_sampled(
     ``validation_costs`` (L′×N_test) are sampled policies on held-out environments. First the sample
     convergence bound (Langford & Caruana 2002) bounds the exact empirical cost C_S(P) with
     probability ≥ 1 − δ′ over the policy samples, then the PAC-Bayes bound is applied at δ:
-    the guarantee holds with probability ≥ 1 − δ − δ′.
+    the guarantee holds with probability ≥ 1 − δ − δ′. ``inputs`` (file paths and hashes) are
+    recorded for ``verify`` as in ``certify``.
     """
     matrix = as_cost_matrix(sampled_costs, name="sampled_costs")
     delta = float(check_delta(delta))
@@ -523,7 +525,7 @@ def certify_sampled(
         solver={"name": "none", "status": "sampled posterior", "iterations": 0},
         diagnostics={"warnings": [], "n_samples": n_samples},
         created=created or utc_now(),
-        inputs={"costs": {"content_sha256": matrix.sha256, "shape": [n_samples, n]}},
+        inputs=_inputs(matrix, inputs),
         sampled={
             "n_samples": n_samples,
             "emp_cost_estimate": emp_estimate,

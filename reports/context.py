@@ -100,7 +100,7 @@ def _headline(d: Mapping[str, Any]) -> dict[str, Any]:
     bound = d["bound"]
     success = None
     if d["costs_binary"] and not d["vacuous"] and bound is not None:
-        exact = Decimal(1) - Decimal(bound)  # exact, then rounded down
+        exact = 1 - Decimal(repr(bound))  # exact, then rounded down
         success = Num(percent(exact, "down"), 1.0 - bound, "", "down", "1 - bound")
     return {
         "bound": num(bound, "bound", "up"),
@@ -130,8 +130,12 @@ def _numbers(d: Mapping[str, Any]) -> list[dict[str, Any]]:
         {"label": "KL divergence", "symbol": "KL(q‖q0)", "value": num(d["kl"], "kl")},
         {"label": "Real environments", "symbol": "N", "value": num(d["n_envs"], "n_envs")},
         {"label": "Policies", "symbol": "m", "value": num(d["m"], "m")},
-        {"label": "Confidence parameter", "symbol": "δ", "value": num(d["delta"], "delta", digits=6)},
-    ]  # fmt: skip
+        {
+            "label": "Confidence parameter",
+            "symbol": "δ",
+            "value": num(d["delta"], "delta", digits=6),
+        },
+    ]
     for part, share in d["delta_split"].items():
         rows.append(
             {
@@ -143,10 +147,22 @@ def _numbers(d: Mapping[str, Any]) -> list[dict[str, Any]]:
     if d["sampled"]:
         s = d["sampled"]
         rows += [
-            {"label": "Sampled policies", "symbol": "L", "value": num(s["n_samples"], "sampled.n_samples")},
-            {"label": "Bound on Ĉ from the samples", "symbol": "Ĉ ≤", "value": num(s["emp_cost_bound"], "sampled.emp_cost_bound", "up")},
-            {"label": "Sample-convergence confidence", "symbol": "δ′", "value": num(s["delta_prime"], "sampled.delta_prime", digits=6)},
-        ]  # fmt: skip
+            {
+                "label": "Sampled policies",
+                "symbol": "L",
+                "value": num(s["n_samples"], "sampled.n_samples"),
+            },
+            {
+                "label": "Bound on Ĉ from the samples",
+                "symbol": "Ĉ ≤",
+                "value": num(s["emp_cost_bound"], "sampled.emp_cost_bound", "up"),
+            },
+            {
+                "label": "Sample-convergence confidence",
+                "symbol": "δ′",
+                "value": num(s["delta_prime"], "sampled.delta_prime", digits=6),
+            },
+        ]
     eff = d["diagnostics"].get("effective_policies")
     if eff is not None and d["sampled"] is None:
         rows.append(
@@ -160,9 +176,13 @@ def _numbers(d: Mapping[str, Any]) -> list[dict[str, Any]]:
         {"label": "Bound kind", "symbol": "", "value": d["bound_kind"]},
         {"label": "Theorem", "symbol": "", "value": d["theorem"]},
         {"label": "Posterior objective", "symbol": "", "value": d["objective"]},
-        {"label": "log(ξ/δ) term", "symbol": "ξ", "value": "2√N" if d["xi"] == "2sqrtn" else "Maurer's exact ξ(N)"},
+        {
+            "label": "log(ξ/δ) term",
+            "symbol": "ξ",
+            "value": "2√N" if d["xi"] == "2sqrtn" else "Maurer's exact ξ(N)",
+        },
         {"label": "Families competing for δ", "symbol": "", "value": ", ".join(d["family"])},
-    ]  # fmt: skip
+    ]
     return rows
 
 
@@ -270,8 +290,7 @@ def _validation(d: Mapping[str, Any]) -> dict[str, Any] | None:
     }
     if v["consistent"]:
         out["verdict"] = (
-            "Consistent with the certificate: the held-out interval's lower end does not "
-            "exceed B."
+            "Consistent with the certificate: the held-out interval's lower end does not exceed B."
         )
     else:
         out["verdict"] = (
@@ -317,8 +336,10 @@ def _assumptions(d: Mapping[str, Any]) -> list[dict[str, Any]]:
         "text": f"The N = {n} real environments{held} were drawn independently from the same "
         "distribution D as the environments the policy will meet. Nothing is guaranteed for "
         "environments from another distribution.",
-        "evidence": [("costs", _input_evidence(inputs["costs"]))]
-        + _matching(prov, ("real", "environment")),
+        "evidence": [
+            ("costs", _input_evidence(inputs["costs"])),
+            *_matching(prov, ("real", "environment")),
+        ],
     }
     prior_evidence = []
     if "prior" in inputs:
@@ -350,8 +371,9 @@ def _assumptions(d: Mapping[str, Any]) -> list[dict[str, Any]]:
             "bound holds for every posterior simultaneously)."
         )
     if not prior_evidence:
-        prior_evidence = [("record", "no provenance of the prior is recorded: this rests on the "
-                           "certifier's word")]  # fmt: skip
+        prior_evidence = [
+            ("record", "no provenance of the prior is recorded: this rests on the certifier's word")
+        ]
     prior = {
         "title": "The prior was fixed before the real data was seen",
         "text": prior_text,
@@ -487,7 +509,9 @@ def _data_splitting(d: Mapping[str, Any]) -> dict[str, Any] | None:
     return {
         "name": base["name"],
         "bound": num(base["bound"], f"{p}.bound", "up"),
-        "emp_cost": None if base.get("emp_cost") is None else num(base["emp_cost"], f"{p}.emp_cost"),
+        "emp_cost": None
+        if base.get("emp_cost") is None
+        else num(base["emp_cost"], f"{p}.emp_cost"),
         "kl": None if base.get("kl") is None else num(base["kl"], f"{p}.kl"),
         "n_envs_total": num(base["n_envs_total"], f"{p}.n_envs_total"),
         "n_envs_prior": num(base["n_envs_prior"], f"{p}.n_envs_prior"),
@@ -497,7 +521,7 @@ def _data_splitting(d: Mapping[str, Any]) -> dict[str, Any] | None:
         if base.get("held_out_cost") is None
         else num(base["held_out_cost"], f"{p}.held_out_cost"),
         "bound_here": num(d["bound"], "bound", "up"),
-    }  # fmt: skip
+    }
 
 
 def build_context(certificate: Certificate | Mapping[str, Any]) -> dict[str, Any]:

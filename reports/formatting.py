@@ -2,8 +2,8 @@
 
 An upper bound shown with four significant digits is rounded *up* (0.209213 → 0.2093), a lower
 bound *down*, so a document never states a guarantee stronger than the certificate's number.
-Everything else is rounded to nearest. Decimal arithmetic on the exact binary value of the float
-makes the rounding exact (no double rounding through ``repr``). Standard library only.
+Everything else is rounded to nearest. The rounding is exact decimal arithmetic on the digits
+certificate.json stores for the number (its shortest repr). Standard library only.
 """
 
 from __future__ import annotations
@@ -35,7 +35,8 @@ def format_number(
     """``value`` with ``digits`` significant digits, rounded ``up``, ``down`` or to ``nearest``.
 
     Integers are shown exactly; ``None`` (a non-finite number in the JSON) as ``∞``; plain
-    notation for 1e-4 ≤ |x| < 1e6, scientific otherwise.
+    notation for 1e-4 ≤ |x| < 1e6, scientific otherwise; no trailing zeros. A float is rounded
+    from its shortest repr, the digits certificate.json stores.
     """
     if value is None:
         return "∞"
@@ -48,19 +49,19 @@ def format_number(
             return "NaN"
         if math.isinf(value):
             return "∞" if value > 0 else "−∞"
-    exact = value if isinstance(value, Decimal) else Decimal(value)
+    # a float is taken as the decimal digits the JSON stores for it (its shortest repr)
+    exact = Decimal(repr(value)) if isinstance(value, float) else Decimal(value)
     if exact == 0:
         return "0"
-    shortest = Decimal(repr(value)) if isinstance(value, float) else exact
-    if len(shortest.as_tuple().digits) <= digits:
-        # the JSON's own digits (0.1 for the float nearest 1/10): nothing to round
-        rounded = shortest
-    else:
-        rounded = _quantize(exact, digits, rounding)
+    rounded = _quantize(exact, digits, rounding)
     if Decimal("1e-4") <= abs(rounded) < Decimal("1e6"):
         text = f"{rounded:f}"
+        if "." in text:
+            text = text.rstrip("0").rstrip(".")
     else:
         mantissa, _, exponent = f"{rounded:.{digits - 1}e}".partition("e")
+        if "." in mantissa:
+            mantissa = mantissa.rstrip("0").rstrip(".")
         text = f"{mantissa}e{int(exponent)}"
     return text
 

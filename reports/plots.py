@@ -149,9 +149,7 @@ def bound_vs_n(data: Mapping[str, Any]) -> str:
             ax.plot(n, emp, "s--", color=_GREY, ms=3, lw=1, label="empirical cost Ĉ")
         validation = data.get("validation")
         if validation:
-            ax.axhline(
-                validation["emp_cost"], color=_GREEN, lw=1, ls=":", label="held-out cost"
-            )
+            ax.axhline(validation["emp_cost"], color=_GREEN, lw=1, ls=":", label="held-out cost")
         ax.set_xscale("log")
         ax.set_xlabel("number of real environments N′", parse_math=False)
         ax.set_ylabel("cost", parse_math=False)
@@ -175,7 +173,9 @@ def sweep(data: Mapping[str, Any]) -> str:
         position = {v: i for i, v in enumerate(values)}
         numeric = all(isinstance(v, (int, float)) for v in values)
         for k, size in enumerate(sizes):
-            own = sorted((r for r in rows if int(r["n_envs"]) == size), key=lambda r: sort_key(r["value"]))
+            own = sorted(
+                (r for r in rows if int(r["n_envs"]) == size), key=lambda r: sort_key(r["value"])
+            )
             x = [r["value"] if numeric else position[r["value"]] for r in own]
             colour = colours[k % len(colours)]
             y = [np.nan if r["bound"] is None else r["bound"] for r in own]

@@ -31,7 +31,14 @@ from . import plots, svg
 from .context import build_context, certificate_data
 from .formatting import Num
 
-__all__ = ["FORMATS", "md_escape", "plot_filename", "render", "render_string"]
+__all__ = [
+    "FORMATS",
+    "md_escape",
+    "plot_filename",
+    "render",
+    "render_string",
+    "write_document",
+]
 
 FORMATS = ("json", "html", "md")
 _FIGURE_PATH = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*(/[A-Za-z0-9_][A-Za-z0-9_.-]*)*\.svg$")
@@ -217,5 +224,28 @@ def render(
             name = key["key"]
             written[f"svg:{name}"] = write_text_atomic(
                 out / plot_filename(name), renderer.plot_svg(name)
+            )
+    return written
+
+
+def write_document(
+    certificate: Certificate | Mapping[str, Any],
+    fmt: str,
+    path: str | Path,
+    *,
+    base_dir: str | Path | None = None,
+) -> dict[str, Path]:
+    """Write the document ``fmt`` to the file ``path`` (atomically); for Markdown also its plot
+    files next to it. Returns what was written, keyed like ``render``."""
+    (fmt,) = _check_formats([fmt])
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    renderer = _Renderer(certificate, None if base_dir is None else Path(base_dir))
+    written = {fmt: write_text_atomic(target, renderer.document(fmt))}
+    if fmt == "md":
+        for item in build_context(renderer.data)["plots"]:
+            name = item["key"]
+            written[f"svg:{name}"] = write_text_atomic(
+                target.parent / plot_filename(name), renderer.plot_svg(name)
             )
     return written

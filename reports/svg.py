@@ -50,8 +50,9 @@ def check_figure(text: str) -> None:
     """Raise ``UnsafeSVGError`` unless ``text`` is a self-contained, script-free SVG."""
     if len(text.encode("utf-8")) > MAX_FIGURE_BYTES:
         raise UnsafeSVGError(f"larger than {MAX_FIGURE_BYTES} bytes")
+    text = _clean(text)
     if re.search(r"<!(DOCTYPE|ENTITY)", text, re.I):
-        raise UnsafeSVGError("has a DOCTYPE or entity declaration")
+        raise UnsafeSVGError("has a DOCTYPE or entity declaration other than SVG 1.1's")
     try:
         root = ET.fromstring(text)
     except ET.ParseError as exc:
@@ -66,9 +67,10 @@ def check_figure(text: str) -> None:
             attr = _local(name)
             if attr.startswith("on"):
                 raise UnsafeSVGError(f"<{tag}> has an event handler {attr}=")
-            if attr in ("href", "src", "action", "formaction", "data"):
-                if not _SAFE_HREF.match(value.strip()):
-                    raise UnsafeSVGError(f"<{tag} {attr}=…> refers outside the figure")
+            if attr in ("href", "src", "action", "formaction", "data") and not _SAFE_HREF.match(
+                value.strip()
+            ):
+                raise UnsafeSVGError(f"<{tag} {attr}=…> refers outside the figure")
             _check_css(value, f"attribute {attr} of <{tag}>")
         if tag == "style":
             _check_css(element.text or "", "a <style> element")
@@ -78,13 +80,25 @@ def embed(text: str, *, title: str) -> str:
     """An ``<img>`` element showing a checked SVG ``text`` (call ``check_figure`` first)."""
     from markupsafe import escape
 
-    payload = base64.b64encode(text.encode("utf-8")).decode("ascii")
+    payload = base64.b64encode(_clean(text).encode("utf-8")).decode("ascii")
     return f'<img class="figure" alt="{escape(title)}" src="data:image/svg+xml;base64,{payload}">'
 
 
 _DECLARATIONS = re.compile(r"<\?xml.*?\?>|<!DOCTYPE.*?>", re.S)
+# the DOCTYPE matplotlib (and most tools) write: no internal subset, nothing to fetch
+_SVG11_DOCTYPE = re.compile(
+    r'<!DOCTYPE\s+svg\s+PUBLIC\s+"-//W3C//DTD SVG 1\.1//EN"\s+'
+    r'"http://www\.w3\.org/Graphics/SVG/1\.1/DTD/svg11\.dtd"\s*>'
+)
 _METADATA = re.compile(r"<metadata>.*?</metadata>\s*", re.S)
 _COMMENT = re.compile(r"<!--.*?-->\s*", re.S)
+
+
+def _clean(text: str) -> str:
+    """Drop the standard SVG 1.1 DOCTYPE, comments and RDF metadata (nothing else)."""
+    return _METADATA.sub("", _COMMENT.sub("", _SVG11_DOCTYPE.sub("", text, count=1)))
+
+
 _STYLE = re.compile(r"<style[^>]*>.*?</style>\s*", re.S)
 _NAMESPACES = re.compile(r'\s+xmlns(:\w+)?="[^"]*"')
 _SIZE = re.compile(r'\s(width|height)="[^"]*"')

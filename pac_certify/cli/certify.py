@@ -8,6 +8,7 @@ import shlex
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from ._output import emit_json, fmt
 
@@ -117,16 +118,38 @@ def certify_file(
         created=created,
     )
     elapsed = time.perf_counter() - started
+    written: list[Path] = []
     if out_dir is not None:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        cert.to_json(out_dir / "certificate.json")
+        written = write_documents(cert, out_dir)
     if as_json:
         emit_json(cert.to_dict())
         return 0
     print(summary(cert, elapsed))
-    if out_dir is not None:
-        print(f"wrote {out_dir / 'certificate.json'}")
+    if written:
+        print(f"wrote {', '.join(str(p) for p in written)}")
     return 0
+
+
+def write_documents(cert: Any, out_dir: Path) -> list[Path]:
+    """Write ``certificate.json`` into ``out_dir``, and ``certificate.html``/``.md`` (with the
+    Markdown's plot files) when the ``report`` extra is installed; otherwise say on stderr how
+    to get them. Every file is written atomically."""
+    from .._files import write_text_atomic
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = [write_text_atomic(out_dir / "certificate.json", cert.to_json() + "\n")]
+    try:
+        from reports.render import render  # needs jinja2 and matplotlib
+    except ImportError as exc:
+        missing = getattr(exc, "name", None) or "jinja2/matplotlib"
+        print(
+            f"pac-certify: certificate.html and certificate.md not written ({missing} is not "
+            "installed): pip install 'pac-certify[report]'",
+            file=sys.stderr,
+        )
+        return written
+    paths = render(cert, out_dir, formats=("html", "md"))
+    return [*written, paths["html"], paths["md"]]
 
 
 def summary(cert, elapsed: float | None = None) -> str:

@@ -19,7 +19,15 @@ from typing import Any
 from pac_certify.certificate import SCHEMA_VERSION
 from pac_certify.errors import InvalidInputError
 
-__all__ = ["CURRENT", "SCHEMA_PATH", "UPGRADES", "load_schema", "upgrade", "validate"]
+__all__ = [
+    "CURRENT",
+    "SCHEMA_PATH",
+    "UPGRADES",
+    "load_schema",
+    "read_certificate",
+    "upgrade",
+    "validate",
+]
 
 CURRENT = SCHEMA_VERSION
 SCHEMA_PATH = Path(__file__).with_name("certificate.schema.json")
@@ -64,6 +72,26 @@ def upgrade(
         out["schema_version"] = target
 
 
+def read_certificate(path: str | Path) -> dict[str, Any]:
+    """Read a ``certificate.json`` and bring it to the current version (``upgrade``).
+
+    A missing file, bad JSON, a non-object, an unknown version or a missing field raise
+    ``InvalidInputError`` with a one-line message.
+    """
+    from pac_certify.certificate import Certificate
+
+    path = Path(path)
+    if not path.is_file():
+        raise InvalidInputError(f"certificate file {str(path)!r} does not exist")
+    try:
+        raw = json.loads(path.read_text(encoding="utf-8"))
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise InvalidInputError(f"certificate file {path.name!r} is not valid JSON: {exc}") from exc
+    data = upgrade(raw)
+    Certificate.from_dict(data)  # every field present
+    return data
+
+
 def validate(data: Mapping[str, Any]) -> None:
     """Check ``data`` against the schema; ``InvalidInputError`` names the first violation."""
     try:
@@ -77,4 +105,6 @@ def validate(data: Mapping[str, Any]) -> None:
     if errors:
         first = errors[0]
         where = "/".join(str(p) for p in first.absolute_path) or "(top level)"
-        raise InvalidInputError(f"certificate does not match the schema at {where}: {first.message}")
+        raise InvalidInputError(
+            f"certificate does not match the schema at {where}: {first.message}"
+        )
