@@ -465,7 +465,12 @@ def _reproducibility(d: Mapping[str, Any]) -> dict[str, Any]:
         for k, v in prov.items()
         if k != "command" and k != "config" and k not in seeds
     ]
+    from_files = isinstance(d["inputs"]["costs"], Mapping) and "path" in d["inputs"]["costs"]
     return {
+        "verify_command": "pac-certify verify certificate.json"
+        if from_files
+        else "pac-certify verify --numbers-only certificate.json",
+        "from_files": from_files,
         "rows": rows,
         "packages": packages,
         "inputs": inputs,

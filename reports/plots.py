@@ -20,6 +20,7 @@ import matplotlib as mpl
 import matplotlib.style
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import NullLocator
 
 from .context import sort_key
 
@@ -71,6 +72,12 @@ def _labels(ax: Any, axis: str, positions: Sequence[float], labels: Sequence[str
         ax.set_yticklabels(list(labels), parse_math=False)
 
 
+def _legend(fig: Figure, columns: int = 4) -> None:
+    """One legend above the axes, outside the data."""
+    handles, labels = fig.axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside upper center", ncol=columns, frameon=False, fontsize=8)
+
+
 def posterior_weights(data: Mapping[str, Any]) -> str:
     """Bars of the posterior q over the policies, with the prior q0 as markers."""
     q = np.asarray(data["q"], dtype=float)
@@ -84,7 +91,7 @@ def posterior_weights(data: Mapping[str, Any]) -> str:
         order = np.argsort(-q, kind="stable")[:MAX_BARS]
         subtitle = f"the {MAX_BARS} heaviest of {m} policies, by weight"
     with _style("pac-certify-posterior-weights"):
-        fig = Figure(figsize=(7.0, 3.0))
+        fig = Figure(figsize=(7.0, 3.0), layout="constrained")
         ax = fig.add_subplot()
         x = np.arange(order.size)
         ax.bar(x, q[order], color=_BLUE, label="posterior q", zorder=2)
@@ -94,8 +101,7 @@ def posterior_weights(data: Mapping[str, Any]) -> str:
         ax.set_ylabel("weight", parse_math=False)
         ax.set_xlabel(f"policy ({subtitle})", parse_math=False)
         ax.set_ylim(0.0, max(float(q.max()), float(prior.max()) if prior.size else 0.0) * 1.1)
-        ax.legend(loc="upper right", frameon=False)
-        fig.tight_layout()
+        _legend(fig)
         return _svg(fig)
 
 
@@ -107,7 +113,7 @@ def per_policy(data: Mapping[str, Any]) -> str:
     upper = np.asarray(info["upper"], dtype=float)
     names = list(data["policy_names"])
     with _style("pac-certify-per-policy"):
-        fig = Figure(figsize=(7.0, 3.2))
+        fig = Figure(figsize=(7.0, 3.2), layout="constrained")
         ax = fig.add_subplot()
         if emp.size <= MAX_POINTS:
             x = np.arange(emp.size)
@@ -130,8 +136,7 @@ def per_policy(data: Mapping[str, Any]) -> str:
             ax.axhline(data["emp_cost"], color=_GREY, lw=1, ls="--", label="posterior Ĉ")
         ax.set_ylim(0.0, 1.0)
         ax.set_ylabel("cost", parse_math=False)
-        ax.legend(loc="upper left", frameon=False, fontsize=8)
-        fig.tight_layout()
+        _legend(fig)
         return _svg(fig)
 
 
@@ -141,7 +146,7 @@ def bound_vs_n(data: Mapping[str, Any]) -> str:
     n = np.asarray([r["n_envs"] for r in rows], dtype=float)
     bound = np.asarray([np.nan if r["bound"] is None else r["bound"] for r in rows])
     with _style("pac-certify-bound-vs-n"):
-        fig = Figure(figsize=(7.0, 3.0))
+        fig = Figure(figsize=(7.0, 3.0), layout="constrained")
         ax = fig.add_subplot()
         ax.plot(n, bound, "o-", color=_RED, ms=4, label="PAC-Bayes-kl bound on the first N′")
         if all(r.get("emp_cost") is not None for r in rows):
@@ -151,11 +156,12 @@ def bound_vs_n(data: Mapping[str, Any]) -> str:
         if validation:
             ax.axhline(validation["emp_cost"], color=_GREEN, lw=1, ls=":", label="held-out cost")
         ax.set_xscale("log")
+        ax.xaxis.set_minor_locator(NullLocator())
+        _labels(ax, "x", n, [str(int(v)) for v in n])
         ax.set_xlabel("number of real environments N′", parse_math=False)
         ax.set_ylabel("cost", parse_math=False)
         ax.set_ylim(0.0, min(1.0, float(np.nanmax(bound)) * 1.15 + 0.02))
-        ax.legend(loc="upper right", frameon=False, fontsize=8)
-        fig.tight_layout()
+        _legend(fig)
         return _svg(fig)
 
 
@@ -167,7 +173,7 @@ def sweep(data: Mapping[str, Any]) -> str:
     sizes = sorted({int(r["n_envs"]) for r in rows})
     colours = mpl.color_sequences["tab10"]
     with _style("pac-certify-sweep"):
-        fig = Figure(figsize=(7.0, 3.4))
+        fig = Figure(figsize=(7.0, 3.6), layout="constrained")
         ax = fig.add_subplot()
         values = sorted({r["value"] for r in rows}, key=sort_key)
         position = {v: i for i, v in enumerate(values)}
@@ -186,10 +192,11 @@ def sweep(data: Mapping[str, Any]) -> str:
                 ax.plot(x, yb, "o:", color=colour, ms=3, mfc="white", label=f"N = {size}, baseline")
         if not numeric:
             _labels(ax, "x", range(len(values)), [_short(str(v)) for v in values])
+        elif len(values) <= 12:
+            _labels(ax, "x", values, [f"{v:g}" for v in values])
         ax.set_xlabel(str(info["parameter"]), parse_math=False)
         ax.set_ylabel("bound on the expected cost", parse_math=False)
-        ax.legend(loc="best", frameon=False, fontsize=8, ncol=2)
-        fig.tight_layout()
+        _legend(fig)
         return _svg(fig)
 
 
