@@ -201,8 +201,9 @@ def optimize_posterior(
         from .gibbs import solve_exact
 
         exact = solve_exact(means, q0, f, **options)
-        q, status, iterations = exact.q, "optimal" if exact.search.converged else "max_evaluations"
-        iterations, temperature = exact.search.evaluations, exact.lam
+        q, temperature = exact.q, exact.lam
+        status = "optimal" if exact.search.converged else "max_evaluations"
+        iterations = exact.search.evaluations
         gap, info = exact.search.gap, {"temperature": exact.lam}
     else:
         from .rep import solve_rep

@@ -17,7 +17,7 @@ from pac_certify import (
     data_splitting_baseline,
     optimize_posterior,
 )
-from pac_certify.certify import occam_bound
+from pac_certify.certification import occam_bound
 from pac_certify.costs import as_cost_matrix, save_costs
 
 CREATED = "2026-01-01T00:00:00+00:00"

@@ -82,7 +82,7 @@ def certify_file(
     as_json: bool = False,
 ) -> int:
     """Certify a cost file, print the summary (or JSON), write the certificate into ``out``."""
-    from ..certify import certify
+    from ..certification import certify
     from ..costs import file_sha256, load_costs, load_prior
 
     matrix = load_costs(costs)
