@@ -24,9 +24,9 @@ _LAZY = {
     "bounds": None,
     "optimize_posterior": "posterior",
     "PosteriorResult": "posterior",
-    "certify": "certify",
-    "certify_sampled": "certify",
-    "data_splitting_baseline": "certify",
+    "certify": "certification",
+    "certify_sampled": "certification",
+    "data_splitting_baseline": "certification",
     "Certificate": "certificate",
     "load_certificate": "certificate",
     "load_costs": "costs",
@@ -42,11 +42,7 @@ def __getattr__(name: str) -> Any:
     module_name = _LAZY[name]
     if module_name is None:
         return importlib.import_module(f".{name}", __name__)
-    value = getattr(importlib.import_module(f".{module_name}", __name__), name)
-    # importing the submodule `certify` binds the module to this package's attribute `certify`;
-    # bind the function instead, so `from pac_certify import certify` gives the function
-    globals()[name] = value
-    return value
+    return getattr(importlib.import_module(f".{module_name}", __name__), name)
 
 
 def __dir__() -> list[str]:

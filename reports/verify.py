@@ -596,7 +596,7 @@ def _input_checks(d: Mapping[str, Any], folder: Path) -> tuple[list[Check], dict
 
 
 def _recompute(d: Mapping[str, Any], files: Mapping[str, Path]) -> tuple[Certificate, list[Check]]:
-    from pac_certify.certify import certify, certify_sampled
+    from pac_certify.certification import certify, certify_sampled
     from pac_certify.costs import load_costs, load_prior
 
     checks = []
