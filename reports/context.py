@@ -187,7 +187,9 @@ def _numbers(d: Mapping[str, Any]) -> list[dict[str, Any]]:
 
 
 def _is_certified(d: Mapping[str, Any], kind: str) -> bool:
-    return d["bound_kind"] in (kind, f"pac-bayes-{kind}")
+    """Whether the ``bounds`` entry ``kind`` (``"kl"`` or ``"pac-bayes-kl"``) is B's."""
+    plain = kind.removeprefix("pac-bayes-")
+    return d["bound_kind"] in (kind, plain, f"pac-bayes-{plain}")
 
 
 def _bounds_table(d: Mapping[str, Any]) -> list[dict[str, Any]]:
@@ -196,7 +198,7 @@ def _bounds_table(d: Mapping[str, Any]) -> list[dict[str, Any]]:
         certified = _is_certified(d, kind)
         if certified:
             role = "certified: this is B"
-        elif kind in _PAC_BAYES:
+        elif kind.removeprefix("pac-bayes-") in _PAC_BAYES:
             role = "same PAC-Bayes inequality at the same δ; B is the smallest of them"
         else:
             role = "ingredient of the certificate, at its own δ"

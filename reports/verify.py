@@ -159,7 +159,7 @@ def _compare_field(name: str, recorded: Any, recomputed: Any, tolerance: float) 
     problems, numbers, worst = [], 0, 0.0
     for where, text, delta in differences(recorded, recomputed, name, tolerance):
         if where:
-            problems.append(f"{where}: {text}")
+            problems.append(text if where == name else f"{where}: {text}")
         else:
             numbers += 1
             worst = max(worst, delta)
@@ -288,17 +288,14 @@ def consistency_checks(d: Mapping[str, Any], tolerance: float = TOLERANCE) -> li
             checks.append(_close("kl", d["kl"], kl, tolerance, "KL(q‖q0) from q and q0"))
         delta_pb = split.get("pac-bayes", d["delta"])
         values = {}
-        for k in _PAC_BAYES_KINDS:
-            if k in d["bounds"]:
-                entry = d["bounds"][k]
-                emp = d["emp_cost"] if kind != "occam" else None
-                if emp is None:
-                    continue
-                res = bounds.pac_bayes_bound(emp, d["kl"], n, delta_pb, kind=k, xi=xi)
+        for key, entry in d["bounds"].items():
+            k = key.removeprefix("pac-bayes-")  # keys "kl" or "pac-bayes-kl"
+            if k in _PAC_BAYES_KINDS and kind != "occam":
+                res = bounds.pac_bayes_bound(d["emp_cost"], d["kl"], n, delta_pb, kind=k, xi=xi)
                 values[k] = res.value
                 checks.append(
                     _close(
-                        f"bounds.{k}.value",
+                        f"bounds.{key}.value",
                         entry["value"],
                         res.value,
                         tolerance,
