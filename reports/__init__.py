@@ -18,9 +18,9 @@ from typing import Any
 # public name -> submodule that defines it (imported on first access: keeps jinja2/matplotlib
 # out of `import reports.verify`)
 _LAZY = {
-    "render": "render",
-    "render_string": "render",
-    "FORMATS": "render",
+    "render": "rendering",
+    "render_string": "rendering",
+    "FORMATS": "rendering",
     "build_context": "context",
     "verify_certificate": "verify",
     "VerificationReport": "verify",

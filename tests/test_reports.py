@@ -28,7 +28,7 @@ from pac_certify.certificate import guarantee_sentence
 from pac_certify.costs import as_cost_matrix, save_costs
 from reports import schema
 from reports.formatting import format_number
-from reports.render import md_escape, render_string
+from reports.rendering import environment, md_escape, render_string
 
 # --------------------------------------------------------------------------- helpers
 
@@ -320,15 +320,18 @@ def test_markdown_tables_are_well_formed(kind):
 
 
 def test_strict_undefined_a_missing_field_raises(cert, tmp_path):
-    env = jinja2.Environment(
-        loader=jinja2.PackageLoader("reports", "templates"), undefined=jinja2.StrictUndefined
-    )
     context = reports.build_context(cert)
-    for name in ("certificate.html.j2", "certificate.md.j2"):
-        broken = dict(context)
-        del broken["validation"]
-        with pytest.raises(jinja2.UndefinedError):
-            env.get_template(name).render(broken)
+    for fmt in ("html", "md"):
+        env = environment(fmt)
+        assert env.undefined is jinja2.StrictUndefined
+        assert env.autoescape is (fmt == "html")
+        template = env.get_template(f"certificate.{fmt}.j2")
+        assert template.render(context)  # the full context renders
+        for key in ("validation", "headline", "reproducibility"):
+            broken = dict(context)
+            del broken[key]
+            with pytest.raises(jinja2.UndefinedError):
+                template.render(broken)
     data = cert.to_dict()
     del data["occam"]["theorem"]  # a nested field the document shows
     with pytest.raises(KeyError):

@@ -139,7 +139,7 @@ def write_documents(cert: Any, out_dir: Path) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     written = [write_text_atomic(out_dir / "certificate.json", cert.to_json() + "\n")]
     try:
-        from reports.render import render  # needs jinja2 and matplotlib
+        from reports.rendering import render  # needs jinja2 and matplotlib
     except ImportError as exc:
         missing = getattr(exc, "name", None) or "jinja2/matplotlib"
         print(

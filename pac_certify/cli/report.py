@@ -26,7 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        from reports.render import render_string, write_document
+        from reports.rendering import render_string, write_document
         from reports.schema import read_certificate
     except ImportError as exc:
         raise ImportError(

@@ -33,6 +33,7 @@ from .formatting import Num
 
 __all__ = [
     "FORMATS",
+    "environment",
     "md_escape",
     "plot_filename",
     "render",
@@ -83,7 +84,9 @@ def _md_code(text: Any) -> Markup:
     return Markup(f"{fence}{pad}{body}{pad}{fence}")
 
 
-def _environment(fmt: str) -> jinja2.Environment:
+def environment(fmt: str) -> jinja2.Environment:
+    """The Jinja2 environment of ``fmt``: package templates, ``StrictUndefined``; HTML
+    autoescaped, Markdown escaped by ``finalize`` (``md_escape``)."""
     common: dict[str, Any] = {
         "loader": jinja2.PackageLoader("reports", "templates"),
         "undefined": jinja2.StrictUndefined,
@@ -170,7 +173,7 @@ class _Renderer:
     def document(self, fmt: str) -> str:
         if fmt == "json":
             return self.certificate.to_json() + "\n"
-        template = _environment(fmt).get_template(f"certificate.{fmt}.j2")
+        template = environment(fmt).get_template(f"certificate.{fmt}.j2")
         return template.render(self.context(fmt))
 
 
