@@ -38,6 +38,7 @@ __all__ = [
     "plot_filename",
     "render",
     "render_string",
+    "template_context",
     "write_document",
 ]
 
@@ -185,6 +186,15 @@ def _check_formats(formats: Iterable[str]) -> tuple[str, ...]:
             f"formats must be chosen from {', '.join(FORMATS)}, got {list(formats)!r}"
         )
     return out
+
+
+def template_context(
+    certificate: Certificate | Mapping[str, Any], fmt: str, *, base_dir: str | Path | None = None
+) -> dict[str, Any]:
+    """What the ``fmt`` template is rendered with: ``build_context`` plus the plots (inline SVG
+    for HTML, file names for Markdown) and the vetted figures."""
+    (fmt,) = _check_formats([fmt])
+    return _Renderer(certificate, None if base_dir is None else Path(base_dir)).context(fmt)
 
 
 def render_string(

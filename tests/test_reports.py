@@ -28,7 +28,7 @@ from pac_certify.certificate import guarantee_sentence
 from pac_certify.costs import as_cost_matrix, save_costs
 from reports import schema
 from reports.formatting import format_number
-from reports.rendering import environment, md_escape, render_string
+from reports.rendering import environment, md_escape, render_string, template_context
 
 # --------------------------------------------------------------------------- helpers
 
@@ -320,8 +320,8 @@ def test_markdown_tables_are_well_formed(kind):
 
 
 def test_strict_undefined_a_missing_field_raises(cert, tmp_path):
-    context = reports.build_context(cert)
     for fmt in ("html", "md"):
+        context = template_context(cert, fmt)
         env = environment(fmt)
         assert env.undefined is jinja2.StrictUndefined
         assert env.autoescape is (fmt == "html")
