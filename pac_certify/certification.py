@@ -43,18 +43,6 @@ __all__ = [
 
 FAMILIES = ("pac-bayes", "occam")
 PER_POLICY_LIMIT = 5000  # per-policy intervals are listed in full up to this many policies
-_THEOREMS = {
-    "kl": "PAC-Bayes-kl bound (Maurer 2004; Seeger 2002), budget (KL + log(2√N/δ))/N",
-    "quadratic": "PAC-Bayes quadratic bound (paper Theorem 1, eq. (3)-(4))",
-    "mcallester": "McAllester's PAC-Bayes bound (McAllester 1999; Maurer 2004)",
-}
-
-
-def _theorem(kind: str, xi: str) -> str:
-    text = _THEOREMS[kind]
-    if xi == "maurer":
-        text = text.replace("2√N", "ξ(N)") + ", with Maurer's exact ξ(N) ≤ 2√N"
-    return text
 
 
 def occam_bound(matrix: CostMatrix, prior: np.ndarray, delta: float) -> dict[str, Any]:
@@ -330,16 +318,10 @@ def certify(
         xi=xi,
         solver_options=solver_options,
     )
-    pac_bounds = {
-        kind: result.bound_result(kind).to_dict() | {"theorem": _theorem(kind, xi)}
-        for kind in OBJECTIVES
-    }
-    best_kind = min(OBJECTIVES, key=lambda k: result.bounds[k])
-    bound, kind, theorem = (
-        result.bounds[best_kind],
-        f"pac-bayes-{best_kind}",
-        _theorem(best_kind, xi),
-    )
+    results = {kind: result.bound_result(kind) for kind in OBJECTIVES}
+    pac_bounds = {r.kind: r.to_dict() for r in results.values()}
+    best = min(results.values(), key=lambda r: r.value)
+    bound, kind, theorem = best.value, best.kind, best.theorem
     occam = occam_bound(matrix, prior_vec, split.get("occam", delta))
     occam["role"] = "competes (δ split)" if "occam" in split else "information, at its own δ"
     if "occam" in split and occam["bound"] < bound:

@@ -6,7 +6,9 @@ Accepted files:
 - ``.npy`` / ``.npz`` (``allow_pickle=False``; an ``.npz`` holds ``costs`` and optionally
   ``policy_names`` and ``env_names`` as string arrays);
 - ``.csv`` *wide* (one row per policy, an optional header row of environment names and an optional
-  first column of policy names) or *long* (columns ``policy,env,cost``, one row per pair);
+  first column of policy names; a first row counts as the header when one of its cells after the
+  first is not a number or its first cell is empty or ``policy``) or *long* (columns
+  ``policy,env,cost``, one row per pair);
 - ``.parquet`` wide or long (pandas + pyarrow).
 
 Every problem raises ``InvalidInputError`` naming the file and the first bad entry's position.
@@ -269,14 +271,18 @@ def _read_csv(path: Path) -> _Read:
         return _from_long(
             [(line, r) for line, r in numbered[1:]], path, lambda r: (r[0], r[1], r[2])
         )
-    has_header = any(_parse_float(c) is None for c in header[1:]) or (
-        len(header) == 1 and _parse_float(header[0]) is None
+    # a header row: any cell after the first is not a number, or its first cell (the label of
+    # the name column) is empty or "policy"; a lone non-numeric cell in a 1-column file
+    has_header = (
+        any(_parse_float(c) is None for c in header[1:])
+        or header[0].lower() in ("", "policy")
+        or (len(header) == 1 and _parse_float(header[0]) is None)
     )
     body = numbered[1:] if has_header else numbered
     if not body:
         raise InvalidInputError(f"costs file {path.name!r} has a header but no rows")
     has_index = any(_parse_float(r[0]) is None and r[0] != "" for _, r in body) or (
-        has_header and header[0] == "" and len(header) > 1
+        has_header and header[0].lower() in ("", "policy") and len(header) > 1
     )
     width = len(body[0][1])
     for line, row in body:

@@ -5,11 +5,17 @@ lie on the Pareto frontier K(e) = min{KL(q‖q0) : Cq ≤ e}. That frontier is c
 in e, and its slope is −λ, where λ is the Gibbs temperature of q_λ ∝ q0·exp(−λC) (for the exact
 solver) or the dual variable of the constraint Cq ≤ e (for the REP solver).
 
-The search below is a branch and bound over a frontier parameter t (λ for the exact solver):
-between two evaluated points a, b the frontier lies above both tangent lines, which gives a
-lower bound on F over the whole arc; an arc is split until every arc's lower bound is within
-``atol`` of the best point found. The result is therefore a certified global minimum (to
-``atol``), not merely a local one — F need not be unimodal along the frontier.
+The search is a branch and bound over a frontier parameter t (λ for the exact solver). Between
+two evaluated points a and b the frontier arc lies in the triangle spanned by a, b and the point X
+where their tangents meet (above the tangents by convexity, below the chord). F is increasing, so
+on the arc F ≥ its minimum over the two tangent segments [b, X] and [X, a]. All three PAC-Bayes
+objectives are moreover *jointly concave* in (e, KL) (kl⁻¹(q, c) is the supremum of a linear
+function over slices of the convex set {kl(q‖p) ≤ c}; the quadratic bound is linear plus a
+geometric mean; McAllester's is linear plus a square root), so on a segment F is smallest at an
+end: the arc's lower bound is min(F(a), F(b), F(X)), which is within O(width²) of the truth. For
+an objective that is only increasing, the segments' lower-left corners are used instead. An arc is
+split until every arc's lower bound is within ``atol`` of the best point found: the result is a
+certified global minimum (to ``atol``); F need not be unimodal along the frontier.
 
 Convention: as t increases, the empirical cost e(t) decreases and KL(t) increases.
 """
@@ -49,67 +55,78 @@ class FrontierSearch:
     converged: bool
 
 
-def _arc_lower_bound(a: FrontierPoint, b: FrontierPoint) -> tuple[float, float, float, float]:
-    """Corners of the region that contains the frontier arc between a (larger e) and b.
+def _tangent_meet(a: FrontierPoint, b: FrontierPoint) -> tuple[float, float]:
+    """X = (e_x, k_x), where the tangents at a (larger e) and b (smaller e) meet.
 
-    Returns (e1, k1, e2, k2): F on the arc is ≥ min(F(e1, k1), F(e2, k2)).
+    Falls back to the box corner (e_b, K_a), always below the arc, when the slopes do not
+    increase from a to b (numerically flat arcs) or b's tangent is vertical.
     """
-    e_lo, e_hi = b.emp, a.emp
-    k_lo, k_hi = a.kl, b.kl
+    de, dk = a.emp - b.emp, b.kl - a.kl  # both ≥ 0 along the frontier
     sa, sb = a.slope, b.slope
-    if not (math.isfinite(sb) and sb > sa) or e_hi <= e_lo:
-        return e_lo, k_lo, e_lo, k_lo  # box corner only
-    # intersection of the tangent lines K = K_a − s_a (e − e_a) and K = K_b − s_b (e − e_b)
-    e_x = (b.kl - a.kl + sb * b.emp - sa * a.emp) / (sb - sa)
-    e_x = min(max(e_x, e_lo), e_hi)
-    k_x = min(max(a.kl - sa * (e_x - a.emp), k_lo), k_hi)
-    return e_lo, k_x, e_x, k_lo
+    if not (math.isfinite(sb) and sb > sa) or de <= 0.0:
+        if math.isinf(sb) and math.isfinite(sa) and de > 0.0:
+            return b.emp, min(a.kl + sa * de, b.kl)  # b's tangent is the vertical e = e_b
+        return b.emp, a.kl
+    # tangents K = K_b − s_b (e − e_b) and K = K_a − s_a (e − e_a), written relative to b so
+    # that the small quantities are differences of nearby numbers taken once
+    d = min(max((dk - sa * de) / (sb - sa), 0.0), de)
+    return b.emp + d, min(max(b.kl - sb * d, a.kl), b.kl)
 
 
 def minimize_on_frontier(
-    point: Callable[[float], FrontierPoint],
+    evaluate: Callable[[Sequence[float]], list[FrontierPoint]],
     objective: Callable[[np.ndarray, np.ndarray], np.ndarray],
     initial: Sequence[FrontierPoint],
     split: Callable[[float, float], float],
     *,
+    concave: bool = True,
     atol: float = 1e-10,
     max_evaluations: int = 400,
 ) -> FrontierSearch:
     """Minimise ``objective(emp, kl)`` over the frontier by branch and bound on t.
 
+    ``objective`` must be increasing in both arguments (and jointly concave when ``concave``).
     ``initial`` are evaluated points sorted by t that cover the whole frontier (their first and
-    last element are its two ends); ``point(t)`` evaluates a new point; ``split(ta, tb)`` picks a
-    parameter strictly inside (ta, tb) (or returns ta/tb when the arc cannot be split further).
+    last element are its two ends); ``evaluate(ts)`` evaluates new points (a batch, so vectorised
+    frontiers pay the objective's overhead once per round); ``split(ta, tb)`` picks a
+    parameter strictly inside (ta, tb), or returns ta when the arc is below resolution.
     """
     points = sorted(initial, key=lambda p: p.t)
-    ts = [p.t for p in points]
     evaluations = 0
     while True:
         best = min(points, key=lambda p: p.value)
-        arcs = [_arc_lower_bound(a, b) for a, b in itertools.pairwise(points)]
-        if not arcs:
+        if len(points) < 2:
             return FrontierSearch(best, evaluations, 0.0, True)
-        corners = np.array(arcs, dtype=np.float64)
-        lower = np.minimum(
-            objective(corners[:, 0], corners[:, 1]), objective(corners[:, 2], corners[:, 3])
-        )
+        lower = _arc_lower_bounds(points, objective, concave)
         open_arcs = np.flatnonzero(lower < best.value - atol)
-        gap = float(best.value - lower.min())
+        gap = max(float(best.value - lower.min()), 0.0)
         if open_arcs.size == 0:
-            return FrontierSearch(best, evaluations, max(gap, 0.0), True)
+            return FrontierSearch(best, evaluations, gap, True)
         if evaluations >= max_evaluations:
             return FrontierSearch(best, evaluations, gap, False)
-        progressed = False
-        # split the most promising arcs first (a few per round keeps the loop vectorised)
+        # split the most promising arcs first (a few per round keeps the bookkeeping cheap)
         chosen = open_arcs[np.argsort(lower[open_arcs])][:4]
-        for a, b in [(points[k], points[k + 1]) for k in chosen]:
-            t = split(a.t, b.t)
-            if not (a.t < t < b.t) or t in ts:
-                continue
-            j = bisect.bisect(ts, t)
-            ts.insert(j, t)
-            points.insert(j, point(t))
-            evaluations += 1
-            progressed = True
-        if not progressed:  # arcs too narrow to split in floating point: accept
-            return FrontierSearch(best, evaluations, max(gap, 0.0), gap <= atol)
+        new = [split(points[k].t, points[k + 1].t) for k in chosen]
+        new = [t for t, k in zip(new, chosen, strict=True) if points[k].t < t < points[k + 1].t]
+        if not new:  # arcs too narrow to split in floating point: accept what we have
+            return FrontierSearch(best, evaluations, gap, gap <= atol)
+        for p in evaluate(new):
+            bisect.insort(points, p, key=lambda p: p.t)
+        evaluations += len(new)
+
+
+def _arc_lower_bounds(
+    points: Sequence[FrontierPoint],
+    objective: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    concave: bool,
+) -> np.ndarray:
+    """A lower bound on the objective over each arc between consecutive points."""
+    meets = np.array([_tangent_meet(a, b) for a, b in itertools.pairwise(points)])
+    at_meet = objective(meets[:, 0], meets[:, 1])
+    if concave:  # F on a tangent segment is smallest at one of its ends
+        ends = np.array([p.value for p in points])
+        return np.minimum(at_meet, np.minimum(ends[:-1], ends[1:]))
+    # increasing only: lower-left corners of the two segments [b, X] and [X, a]
+    e_b = np.array([p.emp for p in points[1:]])
+    k_a = np.array([p.kl for p in points[:-1]])
+    return np.minimum(objective(e_b, meets[:, 1]), objective(meets[:, 0], k_a))

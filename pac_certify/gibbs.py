@@ -15,11 +15,10 @@ with a stable log-sum-exp.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import logsumexp
 
 from .frontier import FrontierPoint, FrontierSearch, minimize_on_frontier
 
@@ -49,30 +48,51 @@ class GibbsFamily:
         """max − min of the support's costs (0 when the frontier is a single point)."""
         return float(self.levels[-1] - self.levels[0])
 
-    def _level_weights(self, lam: float) -> tuple[np.ndarray, float]:
-        """Gibbs weights of the levels and log Z(λ) relative to the cheapest level."""
+    def _level_weights(self, lam: float) -> np.ndarray:
+        """Gibbs weights of the levels at temperature λ (stable log-sum-exp)."""
         if math.isinf(lam):
             w = np.zeros(self.levels.size)
             w[0] = 1.0
-            return w, float(self.log_mass[0])
+            return w
         a = self.log_mass - lam * (self.levels - self.levels[0])
-        lse = float(logsumexp(a))
-        return np.exp(a - lse), lse
+        w = np.exp(a - a.max())
+        return w / w.sum()
 
-    def point(self, lam: float, objective: Callable[[np.ndarray, np.ndarray], np.ndarray]):
-        """Frontier point at temperature λ: (λ, Cq_λ, KL(q_λ‖q0), slope λ, objective value)."""
-        w, lse = self._level_weights(lam)
+    def points(
+        self, lams: Sequence[float], objective: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    ) -> list[FrontierPoint]:
+        """Frontier points at temperatures λ: (λ, Cq_λ, KL(q_λ‖q0), slope λ, objective value).
+
+        Vectorised over λ in blocks (memory ≈ 8 MB per block), one objective call for all.
+        """
+        lams = np.asarray(lams, dtype=np.float64)
         gaps = self.levels - self.levels[0]
-        excess = float(w @ gaps)
-        emp = float(self.levels[0] + excess)
+        finite = np.isfinite(lams)
+        excess = np.zeros(lams.size)
+        log_z = np.full(lams.size, float(self.log_mass[0]))  # λ = ∞: Z = mass of argmin C
+        block = max(1, (1 << 20) // max(self.levels.size, 1))
+        idx = np.flatnonzero(finite)
+        for start in range(0, idx.size, block):
+            sel = idx[start : start + block]
+            a = self.log_mass[None, :] - lams[sel, None] * gaps[None, :]
+            top = a.max(axis=1, keepdims=True)
+            w = np.exp(a - top)
+            z = w.sum(axis=1)
+            excess[sel] = (w @ gaps) / z
+            log_z[sel] = top[:, 0] + np.log(z)
+        emp = self.levels[0] + excess
         # KL(q_λ‖q0) = Σ w (log w − log mass) = −λ·(Cq − c_min) − log Z   (Donsker–Varadhan)
-        kl = -float(self.log_mass[0]) if math.isinf(lam) else max(-lam * excess - lse, 0.0)
-        value = float(objective(np.array([emp]), np.array([kl]))[0])
-        return FrontierPoint(lam, emp, kl, lam, value)
+        kl = np.where(finite, -np.where(finite, lams, 0.0) * excess - log_z, -self.log_mass[0])
+        kl = np.maximum(kl, 0.0)
+        values = np.asarray(objective(emp, kl), dtype=np.float64).reshape(-1)
+        return [
+            FrontierPoint(float(t), float(e), float(k), float(t), float(v))
+            for t, e, k, v in zip(lams, emp, kl, values, strict=True)
+        ]
 
     def posterior(self, lam: float) -> np.ndarray:
         """q_λ over all m policies (zeros outside the prior's support)."""
-        w, _ = self._level_weights(lam)
+        w = self._level_weights(lam)
         q = np.zeros(self.m)
         # within a level, q is proportional to the prior: q_i = w_level · q0_i / mass_level
         q[self.support] = w[self.level_of] * np.exp(self.log_prior - self.log_mass[self.level_of])
@@ -80,10 +100,13 @@ class GibbsFamily:
 
 
 def _split(ta: float, tb: float) -> float:
+    """A temperature strictly inside (ta, tb); ta itself when the arc is below resolution."""
     if ta == 0.0:
         return tb / 8.0
     if math.isinf(tb):
         return ta * 8.0
+    if tb <= ta * (1.0 + 1e-13):
+        return ta
     mid = math.sqrt(ta) * math.sqrt(tb)
     return mid if ta < mid < tb else 0.5 * (ta + tb)
 
@@ -100,16 +123,18 @@ def solve_exact(
     prior: np.ndarray,
     objective: Callable[[np.ndarray, np.ndarray], np.ndarray],
     *,
-    atol: float = 1e-12,
+    concave: bool = True,
+    atol: float = 1e-11,
     max_evaluations: int = 400,
 ) -> ExactSolution:
     """Globally minimise ``objective(Cq, KL(q‖q0))`` over the simplex (to ``atol``).
 
-    ``objective`` must be increasing in both arguments and vectorised over arrays.
+    ``objective`` must be increasing in both arguments and vectorised over arrays; pass
+    ``concave=False`` unless it is also jointly concave (as every PAC-Bayes bound here is).
     """
     family = GibbsFamily.build(means, prior)
     if family.levels.size == 1:  # every supported policy costs the same: nothing to learn
-        point = family.point(0.0, objective)
+        (point,) = family.points([0.0], objective)
         return ExactSolution(family.posterior(0.0), 0.0, FrontierSearch(point, 1, 0.0, True))
     gaps = np.diff(family.levels)
     lam_lo = 1e-3 / family.spread
@@ -117,12 +142,13 @@ def solve_exact(
     lam_hi = (50.0 + float(family.log_mass.max() - family.log_mass[0])) / float(gaps.min())
     n_grid = int(min(max(3 * math.log10(max(lam_hi / lam_lo, 10.0)), 8), 60))
     grid = np.geomspace(lam_lo, max(lam_hi, 2 * lam_lo), n_grid)
-    initial = [family.point(t, objective) for t in (0.0, *grid.tolist(), math.inf)]
+    initial = family.points([0.0, *grid.tolist(), math.inf], objective)
     search = minimize_on_frontier(
-        lambda t: family.point(t, objective),
+        lambda ts: family.points(ts, objective),
         objective,
         initial,
         _split,
+        concave=concave,
         atol=atol,
         max_evaluations=max_evaluations,
     )

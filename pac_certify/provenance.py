@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import platform
 import subprocess
 import sys
@@ -19,6 +20,7 @@ def utc_now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
 
 
+@functools.lru_cache(maxsize=8)
 def git_commit(path: Path | None = None) -> str | None:
     """The commit of the git checkout containing ``path`` (default: this package), if any."""
     where = path or Path(__file__).resolve().parent
@@ -32,14 +34,20 @@ def git_commit(path: Path | None = None) -> str | None:
     return commit if out.returncode == 0 and len(commit) == 40 else None
 
 
+@functools.lru_cache(maxsize=8)
+def _versions(names: tuple[str, ...]) -> tuple[tuple[str, str | None], ...]:
+    out = []
+    for name in names:
+        try:
+            out.append((name, metadata.version(name)))
+        except metadata.PackageNotFoundError:
+            out.append((name, None))
+    return tuple(out)
+
+
 def environment_info(extra_packages: tuple[str, ...] = ()) -> dict[str, object]:
     """Python, platform, versions of the numerical packages and the project's git commit."""
-    versions: dict[str, str | None] = {}
-    for name in (*_PACKAGES, *extra_packages):
-        try:
-            versions[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            versions[name] = None
+    versions = dict(_versions((*_PACKAGES, *extra_packages)))
     return {
         "python": sys.version.split()[0],
         "implementation": platform.python_implementation(),

@@ -79,7 +79,7 @@ def solve_rep(
     objective: Callable[[np.ndarray, np.ndarray], np.ndarray],
     kl: Callable[[np.ndarray, np.ndarray], float],
     *,
-    atol: float = 1e-9,
+    atol: float = 1e-8,
     max_solves: int = 200,
     solver_options: Mapping[str, Any] | None = None,
 ) -> REPSolution:
@@ -128,10 +128,16 @@ def solve_rep(
     initial.append(make_point(-c_min, restricted, math.inf))
 
     def split(ta: float, tb: float) -> float:
-        return 0.5 * (ta + tb)
+        # below ~1e-11 in τ the solver's own accuracy dominates: stop splitting
+        return ta if tb - ta < 1e-11 else 0.5 * (ta + tb)
 
     search = minimize_on_frontier(
-        solve_at, objective, initial, split, atol=atol, max_evaluations=max_solves
+        lambda ts: [solve_at(t) for t in ts],
+        objective,
+        initial,
+        split,
+        atol=atol,
+        max_evaluations=max_solves,
     )
     best_t = search.best.t
     return REPSolution(

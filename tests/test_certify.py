@@ -84,7 +84,7 @@ def test_default_certificate_is_the_papers(costs):
     assert cert.bound_kind == "pac-bayes-kl"
     assert cert.delta_split == {"pac-bayes": 0.01}
     assert np.allclose(cert.q, res.q)
-    assert cert.bounds["pac-bayes-quadratic"]["value"] == res.bounds["quadratic"]
+    assert cert.bounds["pac-bayes-quadratic"]["bound"] == res.bounds["quadratic"]
     assert cert.occam["role"] == "information, at its own δ"
     assert cert.occam["delta"] == 0.01
     assert "With probability at least 0.99" in cert.guarantee

@@ -180,3 +180,12 @@ def test_prior_names_must_match(tmp_path):
     (tmp_path / "p.json").write_text(json.dumps({"a": 0.5, "c": 0.5}))
     with pytest.raises(InvalidInputError, match="policy names do not match"):
         load_prior(tmp_path / "p.json", m=2, policy_names=["a", "b"])
+
+
+def test_wide_csv_header_with_numeric_env_names(tmp_path):
+    (tmp_path / "c.csv").write_text("policy,0,1\np0,0,1\np1,1,1\n")
+    cm = load_costs(tmp_path / "c.csv")
+    assert cm.policy_names == ("p0", "p1")
+    assert cm.env_names == ("0", "1")
+    (tmp_path / "d.csv").write_text(",e0,e1\np0,0,1\n")
+    assert load_costs(tmp_path / "d.csv").env_names == ("e0", "e1")

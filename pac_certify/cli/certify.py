@@ -140,7 +140,7 @@ def summary(cert, elapsed: float | None = None) -> str:
     if cert.costs_binary and not cert.vacuous:
         lines.append(f"guaranteed success rate ≥ {1 - cert.bound:.2%}")
     others = ", ".join(
-        f"{k.removeprefix('pac-bayes-')} {fmt(v['value'], 5)}" for k, v in cert.bounds.items()
+        f"{k.removeprefix('pac-bayes-')} {fmt(v['bound'], 5)}" for k, v in cert.bounds.items()
     )
     lines.append(f"all bounds at q: {others}")
     if cert.occam is not None:
