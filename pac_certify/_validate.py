@@ -18,8 +18,10 @@ __all__ = [
     "check_delta",
     "check_in_unit_interval",
     "check_nonnegative",
+    "check_positive",
     "check_positive_int",
     "check_probability_vector",
+    "check_probability_vectors",
     "first_bad",
     "scalar_or_array",
 ]
@@ -28,7 +30,7 @@ __all__ = [
 def first_bad(arr: np.ndarray, bad: np.ndarray) -> str:
     """Describe the first element of ``arr`` flagged by the boolean mask ``bad``."""
     idx = tuple(int(i) for i in np.argwhere(bad)[0])
-    value = arr[idx] if arr.ndim else arr[()]
+    value = (arr[idx] if arr.ndim else arr[()]).item()  # a Python number: prints as 1.5
     where = "" if arr.ndim == 0 else f" at index {idx[0] if len(idx) == 1 else idx}"
     return f"{value!r}{where}"
 
@@ -79,6 +81,12 @@ def check_nonnegative(x: object, name: str, *, allow_inf: bool = False) -> np.nd
     return _check(arr, arr < 0.0, name, "be >= 0")
 
 
+def check_positive(x: object, name: str) -> np.ndarray:
+    """Every entry finite and > 0 (a standard deviation, a scale)."""
+    arr = as_float_array(x, name)
+    return _check(arr, arr <= 0.0, name, "be > 0")
+
+
 def check_positive_int(x: object, name: str, *, minimum: int = 1) -> np.ndarray:
     """Integer-valued entries ≥ ``minimum`` (sample sizes), returned as an int64 array."""
     if isinstance(x, (bool, str, bytes)):
@@ -111,6 +119,26 @@ def check_probability_vector(
     if not abs(total - 1.0) <= atol:
         raise InvalidInputError(f"{name} must sum to 1, got sum {total!r}")
     return arr / total
+
+
+def check_probability_vectors(x: object, name: str, *, atol: float = 1e-9) -> np.ndarray:
+    """Probability vectors along the last axis of an array of any shape (a 0-d input is not one).
+
+    Finite, ≥ 0, each vector sums to 1 within ``atol``; returned renormalised (each vector
+    divided by its float sum). A 1-D input is one vector, as in :func:`check_probability_vector`.
+    """
+    arr = as_float_array(x, name)
+    if arr.ndim == 0:
+        raise InvalidInputError(f"{name} must be a probability vector, got the scalar {x!r}")
+    _check(arr, arr < 0.0, name, "be >= 0")
+    rows = arr.reshape(-1, arr.shape[-1])
+    totals = np.array([math.fsum(row.tolist()) for row in rows])
+    bad = ~(np.abs(totals - 1.0) <= atol)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        where = "" if arr.ndim == 1 else f" (vector {np.unravel_index(i, arr.shape[:-1])})"
+        raise InvalidInputError(f"{name} must sum to 1{where}, got sum {float(totals[i])!r}")
+    return arr / totals.reshape((*arr.shape[:-1], 1))
 
 
 def check_choice(value: object, name: str, choices: tuple[str, ...]) -> str:
