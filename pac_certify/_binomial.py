@@ -183,7 +183,7 @@ def tail_inv(k: int, n: int, delta: float, lower: bool) -> float:
     start = min(start, safe) if not lower else max(start, safe)
 
     value, err, slope = evaluate(start)
-    target = log_delta_lo - 2.0 * err - 1e-15
+    target = log_delta_lo - 4.0 * err  # aim inside, so that the verification passes at once
     x = start
     for _ in range(200):
         step = (value - target) / slope

@@ -13,7 +13,7 @@ otherwise directly as (b − a) − a·log(b/a), where the subtraction loses at 
 With inputs carrying relative errors of a few units of roundoff u = 2⁻⁵³ the computed kl has a
 relative error of a few hundred u at most (≈ 1.4e-14 worst seen against high-precision mpmath;
 the tests check < 1e-13); the soundness checks below use the far larger allowance
-:data:`KL_REL_ERR` = 1e-12, plus :data:`KL_ABS_ERR` = 1e-300 for underflow.
+:data:`KL_REL_ERR` = 1e-12, plus :data:`KL_ABS_ERR` = 1e-320 for underflow.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ __all__ = [
 
 UNIT_ROUNDOFF = 2.0**-53
 KL_REL_ERR = 1e-12  # allowance on the relative error of kl_eval (true error < ~1e-14)
-KL_ABS_ERR = 1e-300  # allowance for absolute (underflow) errors of kl_eval
+KL_ABS_ERR = 1e-320  # allowance for absolute (underflow) errors of kl_eval (≈ 2000 × 2⁻¹⁰⁷⁴)
 # Newton stops once a step is below this fraction of Δ: convergence is quadratic, so the
 # remaining relative error is ~1e-18, far inside the 4·KL_REL_ERR the target is inflated by
 _NEWTON_RTOL = 1e-9
@@ -136,9 +136,10 @@ def _newton_upper(a: np.ndarray, oma: np.ndarray, c: np.ndarray, om_min: float) 
     Requires 0 < a < 1 and 0 < c < inf; returns Δ (capped at Δ_top).
     """
     with np.errstate(all="ignore"):
+        sqrt_c = np.sqrt(c)  # (products like c·c or a·c may underflow: factor the roots)
         t = np.minimum(
-            np.minimum(c + np.sqrt(c * c + 2.0 * a * c), np.sqrt(2.0 * c * oma)),
-            np.sqrt(0.5 * c),
+            np.minimum(c + sqrt_c * np.sqrt(c + 2.0 * a), np.sqrt(2.0) * sqrt_c * np.sqrt(oma)),
+            np.sqrt(0.5) * sqrt_c,
         )
         delta_t = np.where(t < oma, -np.log1p(-t / oma), np.inf)
         delta_lin = (c - a * np.log(a)) / oma
@@ -154,15 +155,15 @@ def _newton_upper(a: np.ndarray, oma: np.ndarray, c: np.ndarray, om_min: float) 
             omb = om_a * np.exp(-dl)  # not om_a·(1 + em): that cancels when Δ is large
             b = aa + d
             f = kl_eval(aa, om_a, b, omb, d) - cc
-            step = f * b / d
+            step = f * (b / d)  # (not (f·b)/d: f·b underflows when q is tiny)
             new = dl - step
             ok = np.isfinite(new) & (d > 0.0)
             new = np.where(ok, new, dl)
             new = np.where(new <= 0.0, 0.5 * dl, np.minimum(new, delta_top[active]))
             delta[active] = new
-            # converged (quadratically: the next step would be ~1e-26 relative), or crossed the
-            # root within rounding noise (a step to the right): stop either way
-            done = ~ok | (step <= _NEWTON_RTOL * dl)
+            # converged: quadratically, so the next step would be ~1e-18 relative (rounding
+            # noise in kl moves Δ by ~1e-14 relative, far below the tolerance)
+            done = ~ok | (np.abs(step) <= _NEWTON_RTOL * dl)
             active = active[~done]
     return delta
 

@@ -136,7 +136,8 @@ def check_probability_vectors(x: object, name: str, *, atol: float = 1e-9) -> np
     bad = ~(np.abs(totals - 1.0) <= atol)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
-        where = "" if arr.ndim == 1 else f" (vector {np.unravel_index(i, arr.shape[:-1])})"
+        pos = tuple(int(j) for j in np.unravel_index(i, arr.shape[:-1]))
+        where = "" if arr.ndim == 1 else f" (vector {pos[0] if len(pos) == 1 else pos})"
         raise InvalidInputError(f"{name} must sum to 1{where}, got sum {float(totals[i])!r}")
     return arr / totals.reshape((*arr.shape[:-1], 1))
 
