@@ -89,6 +89,9 @@ def bregman(a: np.ndarray, b: np.ndarray, diff: np.ndarray) -> np.ndarray:
     h(0, b) = b; h(a, 0) = +inf for a > 0. (Branches by index sets: np.where with an
     unpredictable mask is several times slower.)
     """
+    a, b, diff = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in (a, b, diff)))
+    shape = a.shape
+    a, b, diff = a.ravel(), b.ravel(), diff.ravel()
     with np.errstate(all="ignore"):
         x = diff / a
         ratio = b / a
@@ -104,7 +107,7 @@ def bregman(a: np.ndarray, b: np.ndarray, diff: np.ndarray) -> np.ndarray:
         small = np.flatnonzero(np.abs(x) < _SERIES_LIMIT)
         if small.size:
             out[small] = a[small] * _g_series(x[small])
-    return out
+    return out.reshape(shape)
 
 
 def kl_eval(

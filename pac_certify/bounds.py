@@ -702,6 +702,7 @@ def kl_categorical(q: ArrayLike, q0: ArrayLike) -> FloatOrArray:
     with np.errstate(invalid="ignore"):
         kl = total * (1.0 + _SUM_MARGIN) - (residual - np.abs(residual) * 4.0 * _kl.UNIT_ROUNDOFF)
         kl = np.where(np.isinf(total), np.inf, np.maximum(_round_up(kl), 0.0))
+    kl = np.where(np.all(qa == q0a, axis=-1), 0.0, kl)  # identical vectors: exactly 0
     return scalar_or_array(kl)
 
 
@@ -725,6 +726,8 @@ def kl_diag_gaussian(
         var_term = 0.5 * _kl.bregman(np.ones_like(rho), rho * rho, x)  # ½(ρ² − 1 − log ρ²)
         z = (mua - mu0a) / s0a
         terms = var_term + 0.5 * z * z
+        same = (mua == mu0a) & (sa == s0a)
         total = np.sum(terms, axis=-1) if terms.ndim else terms
-        kl = _round_up(total * (1.0 + _SUM_MARGIN))
+        same = np.all(same, axis=-1) if same.ndim else same
+        kl = np.where(same, 0.0, _round_up(total * (1.0 + _SUM_MARGIN)))  # identical: exactly 0
     return scalar_or_array(kl)

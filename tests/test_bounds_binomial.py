@@ -20,6 +20,8 @@ from pac_certify.bounds import (
     binomial_test_bound,
     kl_chernoff_test_bound,
     kl_inv_upper,
+)
+from pac_certify.bounds import (
     test_set_bound as set_bound,  # (as: pytest would collect a name starting with test_)
 )
 
@@ -252,7 +254,7 @@ def test_test_set_bound_bad_input(costs, delta, name):
 
 
 def test_kl_chernoff_bad_input():
-    with pytest.raises(InvalidInputError, match="^mean "):
+    with pytest.raises(InvalidInputError, match=r"^mean "):
         kl_chernoff_test_bound(1.5, 10, 0.1)
-    with pytest.raises(InvalidInputError, match="^n "):
+    with pytest.raises(InvalidInputError, match=r"^n "):
         kl_chernoff_test_bound(0.5, -3, 0.1)
