@@ -129,10 +129,12 @@ def _kl_lower_bound(q: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 
 def _newton_upper(a: np.ndarray, oma: np.ndarray, c: np.ndarray, om_min: float) -> np.ndarray:
-    """Root Δ ≥ 0 of kl(a‖b) = c with b = 1 − oma·e^{−Δ} ∈ (a, 1), by Newton's method in Δ.
+    """Root Δ ≥ 0 of kl(a‖b) = c with b = 1 − oma·e^{−Δ} ∈ (a, 1), by Halley/Newton in Δ.
 
-    F(Δ) = kl(a‖b(Δ)) − c is convex and increasing in Δ with F'(Δ) = (b − a)/b, so Newton's
-    iterates started to the right of the root stay to its right and decrease monotonically.
+    F(Δ) = kl(a‖b(Δ)) − c is convex and increasing in Δ with F'(Δ) = (b − a)/b and
+    F''(Δ) = (1 − b)·a/b², so Newton's iterates started to the right of the root stay to its
+    right and decrease monotonically; Halley's correction (bounded) makes the convergence cubic.
+    Only an approximation: the caller verifies the result and moves it to the safe side.
     The start is the smallest of three right brackets: the refined Pinsker bounds
     kl(a‖b) ≥ (b−a)²/(2b), ≥ (b−a)²/(2(1−a)), ≥ 2(b−a)², the linear bound
     kl(a‖b) ≥ (1−a)·Δ + a·log a, and Δ_top where 1 − b = ``om_min``.
@@ -148,26 +150,46 @@ def _newton_upper(a: np.ndarray, oma: np.ndarray, c: np.ndarray, om_min: float) 
         delta_lin = (c - a * np.log(a)) / oma
         delta_top = np.log(oma / om_min)
         delta = np.minimum(np.minimum(delta_t, delta_lin) * (1.0 + 1e-12), delta_top)
-        active = np.flatnonzero(delta > 0.0)
+        # work on a compacted copy of the unfinished elements; re-compact only when at least a
+        # quarter has finished (gathers cost about as much as an iteration's arithmetic, and a
+        # converged element just stays put under further steps)
+        idx = np.flatnonzero(delta > 0.0)
+        dl, aa, om_a, cc, top = delta[idx], a[idx], oma[idx], c[idx], delta_top[idx]
         for _ in range(100):
-            if active.size == 0:
+            if idx.size == 0:
                 break
-            dl, aa, om_a, cc = delta[active], a[active], oma[active], c[active]
             em = np.expm1(-dl)
             d = -om_a * em
             omb = om_a * np.exp(-dl)  # not om_a·(1 + em): that cancels when Δ is large
             b = aa + d
             f = kl_eval(aa, om_a, b, omb, d) - cc
-            step = f * (b / d)  # (not (f·b)/d: f·b underflows when q is tiny)
-            new = dl - step
-            ok = np.isfinite(new) & (d > 0.0)
-            new = np.where(ok, new, dl)
-            new = np.where(new <= 0.0, 0.5 * dl, np.minimum(new, delta_top[active]))
-            delta[active] = new
-            # converged: quadratically, so the next step would be ~1e-18 relative (rounding
-            # noise in kl moves Δ by ~1e-14 relative, far below the tolerance)
+            step = f * (b / d)  # Newton (not (f·b)/d: f·b underflows when q is tiny)
+            # Halley's correction, F'' = (1−b)·a/b²: cubic convergence near the root (far from
+            # it the correction factor is limited to [0.8, 1.33], a damped/boosted Newton step)
+            ratio = np.clip(0.5 * (f / d) * (aa / d) * omb, -0.25, 0.25)
+            step = step / (1.0 - ratio)
+            ok = np.isfinite(step) & (d > 0.0)
+            # stay in (0, Δ_top]: at most a 10-fold decrease per step (fmax also drops NaN)
+            new = np.where(ok, np.fmax(np.minimum(dl - step, top), 0.1 * dl), dl)
+            # converged: the next step would be ~1e-18 relative (rounding noise in kl moves
+            # Δ by ~1e-14 relative, far below the tolerance)
             done = ~ok | (np.abs(step) <= _NEWTON_RTOL * dl)
-            active = active[~done]
+            dl = new
+            n_done = int(np.count_nonzero(done))
+            if n_done == idx.size:
+                break
+            if 4 * n_done >= idx.size:
+                delta[idx] = dl
+                keep = ~done
+                idx, dl, aa, om_a, cc, top = (
+                    idx[keep],
+                    dl[keep],
+                    aa[keep],
+                    om_a[keep],
+                    cc[keep],
+                    top[keep],
+                )
+        delta[idx] = dl
     return delta
 
 
