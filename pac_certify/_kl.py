@@ -147,7 +147,7 @@ def _newton_upper(a: np.ndarray, oma: np.ndarray, c: np.ndarray, om_min: float) 
             np.sqrt(0.5) * sqrt_c,
         )
         delta_t = np.where(t < oma, -np.log1p(-t / oma), np.inf)
-        delta_lin = (c - a * np.log(a)) / oma
+        delta_lin = (c - a * _log_a(a, oma)) / oma
         delta_top = np.log(oma / om_min)
         delta = np.minimum(np.minimum(delta_t, delta_lin) * (1.0 + 1e-12), delta_top)
         # work on a compacted copy of the unfinished elements; re-compact only when at least a
@@ -155,6 +155,9 @@ def _newton_upper(a: np.ndarray, oma: np.ndarray, c: np.ndarray, om_min: float) 
         # converged element just stays put under further steps)
         idx = np.flatnonzero(delta > 0.0)
         dl, aa, om_a, cc, top = delta[idx], a[idx], oma[idx], c[idx], delta_top[idx]
+        # finished elements are frozen: each result must not depend on what else is in the
+        # batch (bitwise identical to a scalar call)
+        finished = np.zeros(idx.size, dtype=bool)
         for _ in range(100):
             if idx.size == 0:
                 break
@@ -163,7 +166,7 @@ def _newton_upper(a: np.ndarray, oma: np.ndarray, c: np.ndarray, om_min: float) 
             omb = om_a * np.exp(-dl)  # not om_a·(1 + em): that cancels when Δ is large
             b = aa + d
             f = kl_eval(aa, om_a, b, omb, d) - cc
-            step = f * (b / d)  # Newton (not (f·b)/d: f·b underflows when q is tiny)
+            step = f / (d / b)  # Newton, F' = d/b ∈ (0, 1] (f·b/d can under- or overflow)
             # Halley's correction, F'' = (1−b)·a/b²: cubic convergence near the root (far from
             # it the correction factor is limited to [0.8, 1.33], a damped/boosted Newton step)
             ratio = np.clip(0.5 * (f / d) * (aa / d) * omb, -0.25, 0.25)
@@ -174,13 +177,14 @@ def _newton_upper(a: np.ndarray, oma: np.ndarray, c: np.ndarray, om_min: float) 
             # converged: the next step would be ~1e-18 relative (rounding noise in kl moves
             # Δ by ~1e-14 relative, far below the tolerance)
             done = ~ok | (np.abs(step) <= _NEWTON_RTOL * dl)
-            dl = new
-            n_done = int(np.count_nonzero(done))
+            dl = np.where(finished, dl, new)
+            finished |= done
+            n_done = int(np.count_nonzero(finished))
             if n_done == idx.size:
                 break
             if 4 * n_done >= idx.size:
                 delta[idx] = dl
-                keep = ~done
+                keep = ~finished
                 idx, dl, aa, om_a, cc, top = (
                     idx[keep],
                     dl[keep],
@@ -189,14 +193,20 @@ def _newton_upper(a: np.ndarray, oma: np.ndarray, c: np.ndarray, om_min: float) 
                     cc[keep],
                     top[keep],
                 )
+                finished = np.zeros(idx.size, dtype=bool)
         delta[idx] = dl
     return delta
+
+
+def _log_a(a: np.ndarray, oma: np.ndarray) -> np.ndarray:
+    """log a, accurate also when a = 1 − oma is within rounding of 1 (log1p(−oma))."""
+    return np.where(a < 0.5, np.log(a), np.log1p(-oma))
 
 
 def _maybe_top(a: np.ndarray, oma: np.ndarray, c: np.ndarray, om_min: float) -> np.ndarray:
     """False where a right bracket of the root (see _newton_upper) lies below Δ_top."""
     with np.errstate(all="ignore"):
-        bracket = (c - a * np.log(a)) / oma
+        bracket = (c - a * _log_a(a, oma)) / oma
         t = np.sqrt(0.5 * c)
         bracket = np.minimum(bracket, np.where(t < oma, -np.log1p(-t / oma), np.inf))
         return ~(bracket * (1.0 - 1e-9) < np.log(oma / om_min))
