@@ -27,6 +27,7 @@ __all__ = ["log_binom_cdf", "maurer_xi_int", "stirlerr", "tail_inv"]
 _U = UNIT_ROUNDOFF
 _LOG_2PI = math.log(2.0 * math.pi)
 _STIRLING_SERIES_FROM = 16  # m ≥ 16: asymptotic series; below: from lgamma
+_XI_CHUNK = 1 << 20  # terms of ξ(n) summed per vectorised chunk
 
 
 def stirlerr(m: np.ndarray) -> np.ndarray:
@@ -220,10 +221,13 @@ def maurer_xi_int(n: int) -> float:
     """
     if n == 1:
         return 2.0
-    ks = np.arange(1, n, dtype=np.float64)
     st_n = float(stirlerr(np.array([float(n)]))[0])
-    log_terms = (
-        st_n - stirlerr(ks) - stirlerr(n - ks) + 0.5 * np.log(n / (2.0 * np.pi * ks * (n - ks)))
-    )
-    total = 2.0 + float(np.sum(np.exp(log_terms)))
+    partial = []
+    for start in range(1, n, _XI_CHUNK):  # chunks bound the memory for very large n
+        ks = np.arange(start, min(start + _XI_CHUNK, n), dtype=np.float64)
+        log_terms = (
+            st_n - stirlerr(ks) - stirlerr(n - ks) + 0.5 * np.log(n / (2.0 * np.pi * ks * (n - ks)))
+        )
+        partial.append(float(np.sum(np.exp(log_terms))))
+    total = 2.0 + math.fsum(partial)
     return float(round_up(total * (1.0 + 1e-12), 2))

@@ -18,6 +18,8 @@ the tests check < 1e-13); the soundness checks below use the far larger allowanc
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = [
@@ -42,7 +44,7 @@ _SERIES_LIMIT = 0.125  # |x| below this: series for x − log1p(x); above: direc
 _SERIES = tuple(1.0 / (2 * k + 3) for k in range(8))
 _TINY, _HUGE = 1e-300, 1e300
 _TOP_UPPER = 2.0**-53  # 1 − p at p = nextafter(1, 0): p* above this rounds up to exactly 1.0
-_BOTTOM_LOWER = 2.0**-1022  # smallest normal: a lower inverse below it is returned as 0.0
+_BOTTOM_LOWER = 2.0**-1074  # smallest subnormal: a lower inverse below it is returned as 0.0
 
 
 def round_up(x: np.ndarray | float, ulps: int = 1) -> np.ndarray:
@@ -148,7 +150,7 @@ def _newton_upper(a: np.ndarray, oma: np.ndarray, c: np.ndarray, om_min: float) 
         )
         delta_t = np.where(t < oma, -np.log1p(-t / oma), np.inf)
         delta_lin = (c - a * _log_a(a, oma)) / oma
-        delta_top = np.log(oma / om_min)
+        delta_top = np.log(oma) - math.log(om_min)  # (oma/om_min may overflow)
         delta = np.minimum(np.minimum(delta_t, delta_lin) * (1.0 + 1e-12), delta_top)
         # work on a compacted copy of the unfinished elements; re-compact only when at least a
         # quarter has finished (gathers cost about as much as an iteration's arithmetic, and a
@@ -209,7 +211,7 @@ def _maybe_top(a: np.ndarray, oma: np.ndarray, c: np.ndarray, om_min: float) -> 
         bracket = (c - a * _log_a(a, oma)) / oma
         t = np.sqrt(0.5 * c)
         bracket = np.minimum(bracket, np.where(t < oma, -np.log1p(-t / oma), np.inf))
-        return ~(bracket * (1.0 - 1e-9) < np.log(oma / om_min))
+        return ~(bracket * (1.0 - 1e-9) < np.log(oma) - math.log(om_min))
 
 
 def _is_top(a: np.ndarray, oma: np.ndarray, c: np.ndarray, om_min: float) -> np.ndarray:

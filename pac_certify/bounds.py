@@ -290,7 +290,7 @@ def kl_inv_lower(q: ArrayLike, c: ArrayLike) -> FloatOrArray:
     """kl⁻¹_lower(q, c) = inf{p ∈ [0, q] : kl(q‖p) ≤ c}, for q ∈ [0, 1], c ∈ [0, ∞].
 
     Sound: never above the exact value (verified like :func:`kl_inv_upper`). c = 0 → q;
-    c = ∞ or q = 0 → 0; q = 1 → e^{−c}; exact values below 2⁻¹⁰²² are returned as 0.0.
+    c = ∞ or q = 0 → 0; q = 1 → e^{−c}; exact values below the smallest subnormal (5e-324) are 0.0.
     """
     return _kl_inv(q, c, False)
 
