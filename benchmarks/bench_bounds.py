@@ -10,7 +10,8 @@ Prints one table with
   inverse below, or a lower inverse above, the exact value; it must be 0);
 - the same for binomial_tail_inv / binomial_tail_inv_lower (mpmath root of the exact tail),
   with the time per inversion against scipy's (unverified) beta quantile.
-Timings are noisy on a shared machine: compare ratios from the same run.
+Throughputs use CPU time of this (single-threaded) process, so other load on a shared machine
+distorts them less than wall time; still, compare ratios from the same run.
 """
 
 from __future__ import annotations
@@ -146,22 +147,29 @@ def bench_kl(n_pairs: int, n_brentq: int, n_mp: int, rng: np.random.Generator) -
     q = rng.random(n_pairs)
     c = 10.0 ** rng.uniform(-6, 1, n_pairs)
     kl_inv_upper(q[:1000], c[:1000])  # warm-up
-    best = math.inf
+    best_cpu, best_wall = math.inf, math.inf
     for _ in range(3):
-        t0 = time.perf_counter()
+        t0, w0 = time.process_time(), time.perf_counter()
         kl_inv_upper(q, c)
-        best = min(best, time.perf_counter() - t0)
-    rate = n_pairs / best
+        best_cpu = min(best_cpu, time.process_time() - t0)
+        best_wall = min(best_wall, time.perf_counter() - w0)
+    rate = n_pairs / best_cpu
     sub = rng.choice(n_pairs, n_brentq, replace=False)
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for i in sub:
         brentq_inv_upper(float(q[i]), float(c[i]))
-    rate_brentq = n_brentq / (time.perf_counter() - t0)
-    rows.append(("kl_inv_upper, 1e6 pairs (vectorised)", f"{rate:.3g} /s", f"{best:.3f} s"))
+    rate_brentq = n_brentq / (time.process_time() - t0)
     rows.append(
-        (f"scipy brentq per element ({n_brentq} timed)", f"{rate_brentq:.3g} /s", "extrapolated")
+        (
+            "kl_inv_upper, 1e6 pairs (vectorised)",
+            f"{rate:.3g} /s",
+            f"best of 3: {best_cpu:.3f} s CPU, {best_wall:.3f} s wall",
+        )
     )
-    rows.append(("ratio vectorised / brentq", f"{rate / rate_brentq:.0f}x", ""))
+    rows.append(
+        (f"scipy brentq per element ({n_brentq} timed)", f"{rate_brentq:.3g} /s", "CPU time")
+    )
+    rows.append(("ratio vectorised / brentq", f"{rate / rate_brentq:.0f}x", "same run"))
 
     # accuracy and soundness vs mpmath: random pairs plus the edge cases of the issue
     edge_q = [0.0, 1.0, 0.5, 1e-12, 1 - 1e-12, 5e-324, 1e-300, 1 - 2.0**-53]
@@ -224,20 +232,22 @@ def bench_binomial(n_cases: int, rng: np.random.Generator) -> list[tuple]:
     k = np.r_[k, [e[0] for e in edge]]
     n = np.r_[n, [e[1] for e in edge]]
     delta = np.r_[delta, [e[2] for e in edge]]
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     up = binomial_tail_inv(k, n, delta)
-    t_ours = (time.perf_counter() - t0) / k.size
-    t0 = time.perf_counter()
+    t_ours = (time.process_time() - t0) / k.size
+    t0 = time.process_time()
     lo = binomial_tail_inv_lower(k, n, delta)
-    t_ours_lo = (time.perf_counter() - t0) / k.size
-    t0 = time.perf_counter()
+    t_ours_lo = (time.process_time() - t0) / k.size
+    t0 = time.process_time()
     for kk, nn, dd in zip(k, n, delta, strict=True):
         if kk < nn:
             stats.beta.ppf(1 - dd, kk + 1, nn - kk)
-    t_scipy = (time.perf_counter() - t0) / k.size
+    t_scipy = (time.process_time() - t0) / k.size
     rows.append(("binomial_tail_inv, per inversion", f"{t_ours * 1e3:.2f} ms", f"{k.size} cases"))
     rows.append(("binomial_tail_inv_lower, per inversion", f"{t_ours_lo * 1e3:.2f} ms", ""))
-    rows.append(("scipy beta.ppf (unverified), per call", f"{t_scipy * 1e3:.3f} ms", "baseline"))
+    rows.append(
+        ("scipy beta.ppf (unverified), per call", f"{t_scipy * 1e3:.3f} ms", "baseline, CPU time")
+    )
     scipy_bad = 0
     for name, vals, upper in (
         ("binomial_tail_inv", up, True),
