@@ -206,7 +206,7 @@ def _bounds_table(d: Mapping[str, Any]) -> list[dict[str, Any]]:
         rows.append(
             {
                 "label": _kind_label(kind),
-                "value": num(entry["value"], f"bounds.{kind}.value", "up"),
+                "value": num(entry["bound"], f"bounds.{kind}.bound", "up"),
                 "delta": None if delta is None else num(delta, f"bounds.{kind}.delta", digits=6),
                 "theorem": entry.get("theorem", ""),
                 "role": role,

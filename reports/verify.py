@@ -195,8 +195,6 @@ def _close(name: str, recorded: Any, expected: float, tolerance: float, what: st
 
 def consistency_checks(d: Mapping[str, Any], tolerance: float = TOLERANCE) -> list[Check]:
     """Checks that need only the certificate's own numbers (see module docstring)."""
-    from pac_certify import bounds
-
     checks: list[Check] = []
     m, n, q = d["m"], d["n_envs"], d["q"]
     sampled = d["sampled"]
@@ -248,89 +246,35 @@ def consistency_checks(d: Mapping[str, Any], tolerance: float = TOLERANCE) -> li
             else f"certificate says {d['guarantee']!r}, expected {expected!r}",
         )
     )
-    xi = d["xi"]
-    if sampled is not None:
-        s = sampled
-        sc = bounds.sample_convergence(s["emp_cost_estimate"], s["n_samples"], s["delta_prime"])
-        checks.append(
-            _close(
-                "sampled.emp_cost_bound",
-                s["emp_cost_bound"],
-                sc.value,
-                tolerance,
-                "sample-convergence bound on Ĉ from the L samples",
-            )
-        )
-        delta_pb = split.get("pac-bayes", d["delta"] - s["delta_prime"])
-        res = bounds.pac_bayes_sampled(
-            s["emp_cost_estimate"],
-            s["n_samples"],
-            d["kl"],
-            n,
-            delta_pb,
-            s["delta_prime"],
-            kind=d["objective"],
-            xi=xi,
-        )
-        checks.append(
-            _close(
-                "bound",
-                d["bound"],
-                res.value,
-                tolerance,
-                "PAC-Bayes bound at the sample-convergence bound on Ĉ",
-            )
-        )
-    elif m > 1:
-        prior = d["prior"]
+    groups = [_bound_entry_checks, _certified_checks, _per_policy_checks, _validation_checks]
+    groups.append(_baseline_checks)
+    if sampled is None and m > 1:
+        groups.append(_occam_checks)
         if kind != "occam":
-            kl = float(bounds.kl_categorical(q, prior))
-            checks.append(_close("kl", d["kl"], kl, tolerance, "KL(q‖q0) from q and q0"))
-        delta_pb = split.get("pac-bayes", d["delta"])
-        values = {}
-        for key, entry in d["bounds"].items():
-            k = key.removeprefix("pac-bayes-")  # keys "kl" or "pac-bayes-kl"
-            if k in _PAC_BAYES_KINDS and kind != "occam":
-                res = bounds.pac_bayes_bound(d["emp_cost"], d["kl"], n, delta_pb, kind=k, xi=xi)
-                values[k] = res.value
-                checks.append(
-                    _close(
-                        f"bounds.{key}.value",
-                        entry["value"],
-                        res.value,
-                        tolerance,
-                        f"{k} bound from Ĉ, KL, N, δ = {delta_pb:g}",
-                    )
-                )
-        if kind.startswith("pac-bayes-") and values:
-            best = min(values.values())
-            checks.append(
-                _close(
-                    "bound",
-                    d["bound"],
-                    best,
-                    tolerance,
-                    "B is the smallest PAC-Bayes bound at the same δ",
-                )
-            )
-        per = d["per_policy"]
-        if per and kind != "occam":
-            emp = math.fsum(qi * ci for qi, ci in zip(q, per["emp_cost"], strict=True))
-            checks.append(
-                _close(
-                    "emp_cost",
-                    d["emp_cost"],
-                    emp,
-                    tolerance,
-                    "Ĉ = Σ q_i Ĉ_i from the per-policy costs",
-                )
-            )
-        checks += _occam_checks(d, tolerance)
-    else:
-        checks += _single_checks(d, tolerance)
-    checks += _per_policy_checks(d, tolerance)
-    checks += _validation_checks(d, tolerance)
-    checks += _baseline_checks(d, tolerance)
+            groups.append(_posterior_checks)
+    for group in groups:
+        try:
+            checks += group(d, tolerance)
+        except (InvalidInputError, KeyError, TypeError, ValueError) as exc:
+            # a number the library refuses (e.g. q no longer sums to 1) is itself a finding
+            name = group.__name__.strip("_").removesuffix("_checks").replace("_", " ")
+            checks.append(Check(name, False, f"cannot be recomputed: {exc}"))
+    return checks
+
+
+def _posterior_checks(d: Mapping[str, Any], tolerance: float) -> list[Check]:
+    """KL(q‖q0) from q and q0; Ĉ from q and the per-policy empirical costs."""
+    from pac_certify import bounds
+
+    q = d["q"]
+    kl = float(bounds.kl_categorical(q, d["prior"]))
+    checks = [_close("kl", d["kl"], kl, tolerance, "KL(q‖q0) from q and q0")]
+    per = d["per_policy"]
+    if per:
+        emp = math.fsum(qi * ci for qi, ci in zip(q, per["emp_cost"], strict=True))
+        checks.append(
+            _close("emp_cost", d["emp_cost"], emp, tolerance, "Ĉ = Σ q_i Ĉ_i (per-policy costs)")
+        )
     return checks
 
 
@@ -422,32 +366,135 @@ def _occam_checks(d: Mapping[str, Any], tolerance: float) -> list[Check]:
             f"policy {occam['policy']} ({occam['policy_name']!r}) has the smallest bound",
         ),
     ]
-    if d["bound_kind"] == "occam":
-        checks.append(
-            _close("bound", d["bound"], occam["bound"], tolerance, "B is the Occam bound")
-        )
     return checks
 
 
-def _single_checks(d: Mapping[str, Any], tolerance: float) -> list[Check]:
+def _recompute_entry(entry: Mapping[str, Any]) -> float | None:
+    """The bound of a ``bounds`` entry recomputed from its own ``inputs`` (None: unknown kind)."""
     from pac_certify import bounds
 
-    n, emp = d["n_envs"], d["emp_cost"]
-    if d["costs_binary"]:
-        k = _count(emp, n)
-        if k is None:
-            return [Check("bound", False, f"empirical cost {emp!r} is not a count over N = {n}")]
-        expected = float(bounds.binomial_tail_inv(k, n, d["delta"]))
-        what = f"binomial tail inversion of {k} failures in N = {n} at δ"
-        return [_close("bound", d["bound"], expected, tolerance, what)]
-    return [
-        Check(
-            "bound",
-            True,
-            "kl-Chernoff test-set bound needs the costs themselves "
-            "(not re-checkable from Ĉ alone; skipped)",
+    kind, a = entry["kind"], entry["inputs"]
+    if kind.startswith("pac-bayes-") and kind != "pac-bayes-sampled":
+        plain = kind.removeprefix("pac-bayes-")
+        kl = math.inf if a["kl"] is None else a["kl"]
+        return bounds.pac_bayes_bound(
+            a["emp"], kl, a["n"], a["delta"], kind=plain, xi=a["xi"]
+        ).value
+    if kind == "binomial":
+        return bounds.binomial_test_bound(a["k"], a["n"], a["delta"]).value
+    if kind == "kl-chernoff":
+        return float(bounds.kl_chernoff_test_bound(a["mean"], a["n"], a["delta"]))
+    if kind == "sample-convergence":
+        two_sided = entry.get("details", {}).get("two_sided", "yes") == "yes"
+        return bounds.sample_convergence(
+            a["emp_estimate"], a["n_samples"], a["delta"], two_sided=two_sided
+        ).value
+    if kind == "pac-bayes-sampled":
+        kl = math.inf if a["kl"] is None else a["kl"]
+        return bounds.pac_bayes_sampled(
+            a["emp_estimate"], a["n_samples"], kl, a["n"], a["delta"], a["delta_prime"],
+            kind=a["kind"], xi=a["xi"],
+        ).value  # fmt: skip
+    return None
+
+
+def _bound_entry_checks(d: Mapping[str, Any], tolerance: float) -> list[Check]:
+    """Every entry of ``bounds`` recomputed from its inputs, and its inputs checked against the
+    certificate's own numbers."""
+    checks = []
+    occam_won = d["bound_kind"] == "occam"
+    split = d["delta_split"]
+    for key, entry in d["bounds"].items():
+        name = f"bounds.{key}"
+        try:
+            expected = _recompute_entry(entry)
+        except (KeyError, TypeError, InvalidInputError) as exc:
+            checks.append(Check(name, False, f"cannot recompute from its inputs: {exc}"))
+            continue
+        if expected is None:
+            checks.append(Check(name, False, f"unknown bound kind {entry['kind']!r}"))
+            continue
+        a = entry["inputs"]
+        checks.append(_close(f"{name}.bound", entry["bound"], expected, tolerance,
+                             f"{entry['kind']} recomputed from its inputs"))  # fmt: skip
+        checks.append(Check(f"{name}.vacuous", entry["vacuous"] == (entry["bound"] >= 1.0),
+                            f"vacuous = {entry['vacuous']}"))  # fmt: skip
+        wanted: dict[str, Any] = {}
+        if entry["kind"] in ("pac-bayes-kl", "pac-bayes-quadratic", "pac-bayes-mcallester"):
+            wanted = {"n": d["n_envs"], "delta": split.get("pac-bayes"), "xi": d["xi"]}
+            if not occam_won:
+                wanted |= {"emp": d["emp_cost"], "kl": d["kl"]}
+        elif entry["kind"] == "binomial":
+            wanted = {"n": d["n_envs"], "delta": d["delta"]}
+            checks.append(_close(f"{name}.inputs.k", a["k"] / a["n"], d["emp_cost"], tolerance,
+                                 "k/n is the empirical cost"))  # fmt: skip
+        elif entry["kind"] == "kl-chernoff":
+            wanted = {"n": d["n_envs"], "delta": d["delta"]}
+            checks.append(_close(f"{name}.inputs.mean", a["mean"], d["emp_cost"], tolerance,
+                                 "the (rounded-up) mean is the empirical cost"))  # fmt: skip
+        elif entry["kind"] == "pac-bayes-sampled" and d["sampled"]:
+            s = d["sampled"]
+            wanted = {"emp_estimate": s["emp_cost_estimate"], "n_samples": s["n_samples"],
+                      "kl": d["kl"], "n": d["n_envs"], "delta_prime": s["delta_prime"],
+                      "kind": d["objective"], "xi": d["xi"]}  # fmt: skip
+        elif entry["kind"] == "sample-convergence" and d["sampled"]:
+            s = d["sampled"]
+            wanted = {"emp_estimate": s["emp_cost_estimate"], "n_samples": s["n_samples"],
+                      "delta": s["delta_prime"]}  # fmt: skip
+            checks.append(_close("sampled.emp_cost_bound", s["emp_cost_bound"], entry["bound"],
+                                 tolerance, "the sample-convergence bound on Ĉ"))  # fmt: skip
+        bad = [
+            f"{k} = {a.get(k)!r}, the certificate says {v!r}"
+            for k, v in wanted.items()
+            if not _same(a.get(k), v, tolerance)
+        ]
+        checks.append(
+            Check(
+                f"{name}.inputs",
+                not bad,
+                "; ".join(bad) if bad else "its inputs are the certificate's numbers",
+            )
         )
+    return checks  # fmt: skip
+
+
+def _same(a: Any, b: Any, tolerance: float) -> bool:
+    if isinstance(a, float) or isinstance(b, float):
+        return a is not None and b is not None and abs(a - b) <= tolerance
+    return a == b
+
+
+def _certified_checks(d: Mapping[str, Any], tolerance: float) -> list[Check]:
+    """B is the bound it says it is: the smallest PAC-Bayes kind at the same δ, the test-set
+    bound for m = 1, the sampled bound, or — when δ was split — the smaller family."""
+    kind, entries = d["bound_kind"], d["bounds"]
+    pac = [e["bound"] for e in entries.values() if e["kind"] in
+           ("pac-bayes-kl", "pac-bayes-quadratic", "pac-bayes-mcallester")]  # fmt: skip
+    if kind == "occam":
+        occam = d["occam"] or {}
+        checks = [
+            _close("bound", d["bound"], occam.get("bound"), tolerance, "B is the Occam bound")
+        ]
+        checks.append(
+            Check(
+                "bound_kind",
+                "occam" in d["delta_split"] and all(occam.get("bound", 1.0) <= p for p in pac),
+                "Occam competes for its share of δ and is the smaller family",
+            )
+        )
+        return checks  # fmt: skip
+    if kind not in entries:
+        return [Check("bound_kind", False, f"{kind!r} is not one of the bounds {list(entries)}")]
+    checks = [
+        _close("bound", d["bound"], entries[kind]["bound"], tolerance, f"B is the {kind} bound")
     ]
+    if pac:
+        checks.append(_close("bound", d["bound"], min(pac), tolerance,
+                             "B is the smallest PAC-Bayes bound at the same δ"))  # fmt: skip
+    if d["occam"] and "occam" in d["delta_split"]:
+        checks.append(Check("bound_kind", d["bound"] <= d["occam"]["bound"],
+                            "PAC-Bayes is the smaller family"))  # fmt: skip
+    return checks
 
 
 def _validation_checks(d: Mapping[str, Any], tolerance: float) -> list[Check]:

@@ -77,7 +77,7 @@ class Page(HTMLParser):
 
 
 def resolve(data, field: str):
-    """The value at a JSON path like ``bounds.kl.value`` or ``per_policy.lower[3]``."""
+    """The value at a JSON path like ``bounds.pac-bayes-kl.bound`` or ``per_policy.lower[3]``."""
     value = data
     for part in re.findall(r"[^.\[\]]+|\[\d+\]", field):
         value = value[int(part[1:-1])] if part.startswith("[") else value[part]
@@ -86,9 +86,7 @@ def resolve(data, field: str):
 
 def upper_bound_field(field: str) -> bool:
     leaf = field.rsplit(".", 1)[-1].split("[")[0]
-    return leaf in ("bound", "upper", "value", "emp_cost_bound", "baseline_bound") or (
-        field.startswith("bounds.")
-    )
+    return leaf in ("bound", "upper", "emp_cost_bound", "baseline_bound")
 
 
 def lower_bound_field(field: str) -> bool:
@@ -259,8 +257,8 @@ def test_numbers_in_the_html_equal_the_json(cert, html):
         if attrs.get("data-derived") == "1 - bound":
             assert shown <= value
     expected = {
-        "bound", "emp_cost", "kl", "n_envs", "m", "delta", "bounds.kl.value",
-        "bounds.quadratic.value", "bounds.mcallester.value", "occam.bound", "validation.lower",
+        "bound", "emp_cost", "kl", "n_envs", "m", "delta", "bounds.kl.bound",
+        "bounds.quadratic.bound", "bounds.mcallester.bound", "occam.bound", "validation.lower",
         "validation.upper", "validation.emp_cost", "validation.n_test",
         "diagnostics.effective_policies",
     }  # fmt: skip
