@@ -11,6 +11,7 @@ import pytest
 import report_certificates as rc
 
 from pac_certify import certify_sampled
+from pac_certify.cli import main
 from pac_certify.costs import as_cost_matrix, file_sha256, load_costs, save_costs
 from reports.verify import verify_certificate
 
@@ -116,14 +117,15 @@ def test_a_changed_cost_with_a_rewritten_hash_is_caught_by_the_numbers(run_cli, 
          "guarantee: certificate says"),
     ],
 )  # fmt: skip
-def test_an_edited_number_in_the_json_is_caught(run_cli, folder, change, fragment):
+def test_an_edited_number_in_the_json_is_caught(capsys, folder, change, fragment):
     cert = folder / "cert" / "certificate.json"
     _edit(cert, change)
-    proc = run_cli("verify", str(cert))
-    assert proc.returncode == 1, proc.stdout
-    assert fragment in proc.stdout
-    assert "NOT verified" in proc.stdout
-    assert proc.stderr.startswith("pac-certify: verification failed: ")
+    code = main(["verify", str(cert)])  # the command in-process (the subprocess path is above)
+    out, err = capsys.readouterr()
+    assert code == 1, out
+    assert fragment in out
+    assert "NOT verified" in out
+    assert err.startswith("pac-certify: verification failed: ")
 
 
 def test_lowering_the_bound_is_caught_even_without_the_inputs(run_cli, folder):

@@ -34,3 +34,25 @@ def emit_json(obj: Any) -> None:
 def fmt(x: float, digits: int = 6) -> str:
     """A number for humans: ``0.1381``, ``1.2e-07``."""
     return f"{x:.{digits}g}"
+
+
+def fmt_directed(x: float | None, digits: int, rounding: str) -> str:
+    """``x`` to ``digits`` significant digits rounded ``"up"`` (upper bounds) or ``"down"``
+    (lower bounds, success rates), from the digits JSON stores (repr): never optimistic."""
+    from decimal import ROUND_CEILING, ROUND_FLOOR, Decimal
+
+    if x is None or not math.isfinite(x):
+        return "inf" if x is None or x > 0 else "-inf"
+    exact = Decimal(repr(float(x)))
+    if exact == 0:
+        return "0"
+    quantum = Decimal(1).scaleb(exact.adjusted() - digits + 1)
+    mode = ROUND_CEILING if rounding == "up" else ROUND_FLOOR
+    return f"{exact.quantize(quantum, rounding=mode).normalize():g}"
+
+
+def percent_floor(x: float) -> str:
+    """A fraction as a percentage with two decimals, rounded down (a guaranteed rate)."""
+    from decimal import ROUND_FLOOR, Decimal
+
+    return f"{(Decimal(repr(float(x))) * 100).quantize(Decimal('0.01'), ROUND_FLOOR)}%"

@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ._output import emit_json, fmt
+from ._output import emit_json, fmt, fmt_directed, percent_floor
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -155,22 +155,23 @@ def write_documents(cert: Any, out_dir: Path) -> list[Path]:
 def summary(cert, elapsed: float | None = None) -> str:
     """A short human-readable account of a certificate."""
     lines = [
-        f"bound B = {fmt(cert.bound, 5)}  ({cert.bound_kind}, δ = {fmt(cert.delta, 3)}, "
-        f"N = {cert.n_envs}, m = {cert.m})",
+        f"bound B = {fmt_directed(cert.bound, 5, 'up')}  ({cert.bound_kind}, "
+        f"δ = {fmt(cert.delta, 3)}, N = {cert.n_envs}, m = {cert.m})",
         f"empirical cost {fmt(cert.emp_cost, 5)}   KL(q‖q0) {fmt(cert.kl, 5)}   "
         f"effective policies 1/Σq² {fmt(cert.effective_policies, 4)}",
     ]
     if cert.costs_binary and not cert.vacuous:
-        lines.append(f"guaranteed success rate ≥ {1 - cert.bound:.2%}")
+        lines.append(f"guaranteed success rate ≥ {percent_floor(1 - cert.bound)}")
     others = ", ".join(
-        f"{k.removeprefix('pac-bayes-')} {fmt(v['bound'], 5)}" for k, v in cert.bounds.items()
+        f"{k.removeprefix('pac-bayes-')} {fmt_directed(v['bound'], 5, 'up')}"
+        for k, v in cert.bounds.items()
     )
     lines.append(f"all bounds at q: {others}")
     if cert.occam is not None:
         o = cert.occam
         lines.append(
             f"best single policy (Occam, {o['role']}): {o['policy_name']} "
-            f"bound {fmt(o['bound'], 5)}"
+            f"bound {fmt_directed(o['bound'], 5, 'up')}"
         )
     weights = sorted(enumerate(cert.q), key=lambda t: -t[1])[:5]
     top = ", ".join(f"{cert.policy_names[i]}: {w:.3f}" for i, w in weights if w > 0)
@@ -179,7 +180,7 @@ def summary(cert, elapsed: float | None = None) -> str:
         v = cert.validation
         lines.append(
             f"held-out cost {fmt(v['emp_cost'], 5)} on {v['n_test']} envs "
-            f"[{fmt(v['lower'], 4)}, {fmt(v['upper'], 4)}]"
+            f"[{fmt_directed(v['lower'], 4, 'down')}, {fmt_directed(v['upper'], 4, 'up')}]"
             + ("" if v["consistent"] else "  INCONSISTENT with the bound")
         )
     solver = cert.solver
