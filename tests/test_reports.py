@@ -428,6 +428,7 @@ def test_pipeline_figures_are_inlined_only_when_safe(tmp_path):
         {"title": "Missing", "caption": "", "path": "missing.svg"},
     ]
     certificate = rc.make("comparisons", figures=figures)
+    schema.validate(json.loads(certificate.to_json()))
     text = render_string(certificate, "html", base_dir=tmp_path)
     page = Page(text)
     images = [a for t, a in page.tags if t == "img"]
