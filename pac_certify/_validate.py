@@ -6,10 +6,9 @@ uniform: they name the argument and the first offending value with its position.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from ._sums import accurate_sum
 from .errors import InvalidInputError
 
 __all__ = [
@@ -115,7 +114,7 @@ def check_probability_vector(
             f"{name} must have {length} entries (one per policy), got {arr.shape[0]}"
         )
     _check(arr, arr < 0.0, name, "be >= 0")
-    total = math.fsum(arr.tolist())
+    total = accurate_sum(arr)
     if not abs(total - 1.0) <= atol:
         raise InvalidInputError(f"{name} must sum to 1, got sum {total!r}")
     return arr / total
@@ -132,7 +131,7 @@ def check_probability_vectors(x: object, name: str, *, atol: float = 1e-9) -> np
         raise InvalidInputError(f"{name} must be a probability vector, got the scalar {x!r}")
     _check(arr, arr < 0.0, name, "be >= 0")
     rows = arr.reshape(-1, arr.shape[-1])
-    totals = np.array([math.fsum(row.tolist()) for row in rows])
+    totals = np.array([accurate_sum(row) for row in rows])
     bad = ~(np.abs(totals - 1.0) <= atol)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])

@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from . import _binomial, _kl
+from ._sums import EXACT_SUM_MAX, sum_with_error
 from ._validate import (
     as_float_array,
     check_choice,
@@ -673,15 +674,36 @@ def pac_bayes_sampled(
 # ----------------------------------------------------------------------------- KL divergences
 
 
+def _residual_lower(qa: np.ndarray, q0a: np.ndarray) -> np.ndarray:
+    """A lower bound on Σq0 − Σq per vector (≈ 0 after renormalisation).
+
+    Exact (math.fsum) for vectors up to ``EXACT_SUM_MAX`` entries, so that tiny KLs keep
+    their relative accuracy; beyond that np.sum with its rigorous γ_n error bound (an absolute
+    slack of ~n·1e-16, negligible next to the log(ξ/δ) term of any bound).
+    """
+    n = qa.shape[-1]
+    rows_q, rows_q0 = qa.reshape(-1, n), q0a.reshape(-1, n)
+    if n <= EXACT_SUM_MAX:
+        exact = [
+            math.fsum([*r0.tolist(), *(-r).tolist()]) for r, r0 in zip(rows_q, rows_q0, strict=True)
+        ]
+        residual = np.array(exact)
+        return residual - np.abs(residual) * 4.0 * _kl.UNIT_ROUNDOFF
+    sum_q, err_q = sum_with_error(rows_q)
+    sum_q0, err_q0 = sum_with_error(rows_q0)
+    return (sum_q0 - err_q0) - (sum_q + err_q)
+
+
 def kl_categorical(q: ArrayLike, q0: ArrayLike) -> FloatOrArray:
     """KL(q‖q0) = Σ_i q_i·log(q_i/q0_i) for probability vectors along the last axis, rounded up.
 
     0·log(0/x) = 0; +inf when q puts mass where q0 has none. Both inputs are validated (≥ 0,
     sum to 1 within 1e-9) and renormalised; the KL of the renormalised vectors is returned.
     Computed as Σ_i h(q_i, q0_i) − (Σq0 − Σq) with h(a, b) = a·log(a/b) − a + b ≥ 0 (no
-    cancellation between terms; the correction is an exact-rounded math.fsum), then raised by a
-    relative 1e-12 and one ulp — the computation errs by < 1e-13 relative, so the result is
-    never below the exact KL. 1-D input → float; otherwise an array over the leading axes.
+    cancellation between terms); every sum carries its rigorous γ_n error bound
+    (``pac_certify._sums``), each h is raised by a relative 1e-12 (its evaluation errs by
+    < 1e-13) and the result by one ulp, so it is never below the exact KL.
+    1-D input → float; otherwise an array over the leading axes.
     """
     qa = check_probability_vectors(q, "q")
     q0a = check_probability_vectors(q0, "q0")
@@ -691,16 +713,10 @@ def kl_categorical(q: ArrayLike, q0: ArrayLike) -> FloatOrArray:
         )
     qa, q0a = _broadcast(q=qa, q0=q0a)
     terms = _kl.bregman(qa, q0a, q0a - qa)
-    total = np.sum(terms, axis=-1)
-    rows_q, rows_q0 = qa.reshape(-1, qa.shape[-1]), q0a.reshape(-1, qa.shape[-1])
-    residual = np.array(
-        [
-            math.fsum(np.concatenate([r0, -r]).tolist())
-            for r, r0 in zip(rows_q, rows_q0, strict=True)
-        ]
-    ).reshape(total.shape)
+    total, total_err = sum_with_error(terms)
+    residual_low = _residual_lower(qa, q0a).reshape(total.shape)
     with np.errstate(invalid="ignore"):
-        kl = total * (1.0 + _SUM_MARGIN) - (residual - np.abs(residual) * 4.0 * _kl.UNIT_ROUNDOFF)
+        kl = (total + total_err) * (1.0 + _SUM_MARGIN) - residual_low
         kl = np.where(np.isinf(total), np.inf, np.maximum(_round_up(kl), 0.0))
     kl = np.where(np.all(qa == q0a, axis=-1), 0.0, kl)  # identical vectors: exactly 0
     return scalar_or_array(kl)

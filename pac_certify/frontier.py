@@ -74,25 +74,30 @@ def _tangent_meet(a: FrontierPoint, b: FrontierPoint) -> tuple[float, float]:
 
 
 def minimize_on_frontier(
-    evaluate: Callable[[Sequence[float]], list[FrontierPoint]],
+    evaluate: Callable[[Sequence[float]], list[FrontierPoint | None]],
     objective: Callable[[np.ndarray, np.ndarray], np.ndarray],
     initial: Sequence[FrontierPoint],
-    split: Callable[[float, float], float],
+    split: Callable[[float, float, int], float],
     *,
     concave: bool = True,
     atol: float = 1e-10,
     max_evaluations: int = 400,
+    max_attempts: int = 4,
 ) -> FrontierSearch:
     """Minimise ``objective(emp, kl)`` over the frontier by branch and bound on t.
 
     ``objective`` must be increasing in both arguments (and jointly concave when ``concave``).
     ``initial`` are evaluated points sorted by t that cover the whole frontier (their first and
-    last element are its two ends); ``evaluate(ts)`` evaluates new points (a batch, so vectorised
-    frontiers pay the objective's overhead once per round); ``split(ta, tb)`` picks a
-    parameter strictly inside (ta, tb), or returns ta when the arc is below resolution.
+    last element are its two ends). ``evaluate(ts)`` evaluates new points (a batch, so vectorised
+    frontiers pay the objective's overhead once per round) and may return None for a point it
+    could not compute (a failed solve). ``split(ta, tb, attempt)`` picks a parameter strictly
+    inside (ta, tb) — a different one for each failed attempt — or returns ta when the arc is
+    below resolution. Arcs that cannot be split are left as they are and make the search
+    ``converged=False`` if their lower bound is not within ``atol``.
     """
     points = sorted(initial, key=lambda p: p.t)
     evaluations = 0
+    attempts: dict[tuple[float, float], int] = {}  # arc -> failed splits so far
     while True:
         best = min(points, key=lambda p: p.value)
         if len(points) < 2:
@@ -105,14 +110,27 @@ def minimize_on_frontier(
         if evaluations >= max_evaluations:
             return FrontierSearch(best, evaluations, gap, False)
         # split the most promising arcs first (a few per round keeps the bookkeeping cheap)
-        chosen = open_arcs[np.argsort(lower[open_arcs])][:4]
-        new = [split(points[k].t, points[k + 1].t) for k in chosen]
-        new = [t for t, k in zip(new, chosen, strict=True) if points[k].t < t < points[k + 1].t]
-        if not new:  # arcs too narrow to split in floating point: accept what we have
+        jobs: list[tuple[tuple[float, float], float]] = []
+        for k in open_arcs[np.argsort(lower[open_arcs])]:
+            arc = (points[k].t, points[k + 1].t)
+            tried = attempts.get(arc, 0)
+            if tried >= max_attempts:
+                continue
+            t = split(*arc, tried)
+            if arc[0] < t < arc[1]:
+                jobs.append((arc, t))
+            else:  # below resolution: nothing more to learn on this arc
+                attempts[arc] = max_attempts
+            if len(jobs) == 4:
+                break
+        if not jobs:  # every open arc is unsplittable or failed too often
             return FrontierSearch(best, evaluations, gap, gap <= atol)
-        for p in evaluate(new):
-            bisect.insort(points, p, key=lambda p: p.t)
-        evaluations += len(new)
+        for (arc, _), new in zip(jobs, evaluate([t for _, t in jobs]), strict=True):
+            if new is None:
+                attempts[arc] = attempts.get(arc, 0) + 1
+            else:
+                bisect.insort(points, new, key=lambda p: p.t)
+        evaluations += len(jobs)
 
 
 def _arc_lower_bounds(

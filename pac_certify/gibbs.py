@@ -30,60 +30,101 @@ class GibbsFamily:
     """The Gibbs posteriors of one problem, on the distinct cost levels of the prior's support."""
 
     levels: np.ndarray  # distinct per-policy costs on supp(q0), ascending
-    log_mass: np.ndarray  # log of the prior mass of each level
+    gaps: np.ndarray  # levels − min level (≥ 0, ascending)
+    log_mass: np.ndarray  # log prior mass of each level
+    equal_mass: bool  # all levels carry the same prior mass (e.g. uniform prior, distinct costs)
     level_of: np.ndarray  # level index of each policy in the support
     support: np.ndarray  # indices of the policies with q0 > 0
     log_prior: np.ndarray  # log q0 on the support
     m: int
+    log_mass_range: float  # max − min of log_mass
 
     @classmethod
     def build(cls, means: np.ndarray, prior: np.ndarray) -> GibbsFamily:
         support = np.flatnonzero(prior > 0.0)
         levels, level_of = np.unique(means[support], return_inverse=True)
         mass = np.bincount(level_of, weights=prior[support], minlength=levels.size)
-        return cls(levels, np.log(mass), level_of, support, np.log(prior[support]), means.size)
+        log_mass = np.log(mass)
+        equal = bool(np.all(log_mass == log_mass[0]))
+        log_prior = np.log(prior[support])
+        return cls(
+            levels,
+            levels - levels[0],
+            log_mass,
+            equal,
+            level_of,
+            support,
+            log_prior,
+            means.size,
+            float(log_mass.max() - log_mass.min()),
+        )
 
     @property
     def spread(self) -> float:
         """max − min of the support's costs (0 when the frontier is a single point)."""
-        return float(self.levels[-1] - self.levels[0])
+        return float(self.gaps[-1])
+
+    def _active(self, lam: float) -> int:
+        """Number of cheapest levels whose Gibbs weight does not underflow to exactly 0.
+
+        Weights are exp(log mass − λ·gap − top) ≤ exp(log-mass range − λ·gap); below e^−746
+        the double is 0, so those levels (a suffix, gaps being sorted) change no sum.
+        """
+        if lam <= 0.0:
+            return self.levels.size
+        cutoff = (746.0 + self.log_mass_range) / lam
+        return int(np.searchsorted(self.gaps, cutoff, side="right"))
+
+    def _exponent(self, lam: float, out: np.ndarray) -> float:
+        """out ← (log mass − λ·gap) − top on the levels of ``out``'s length; returns top.
+
+        top is the maximum, so exp(out) ≤ 1 (the stable log-sum-exp).
+        """
+        k = out.size
+        np.multiply(self.gaps[:k], -lam, out=out)
+        if self.equal_mass:  # the cheapest level (gap 0) has the largest exponent
+            return float(self.log_mass[0])
+        out += self.log_mass[:k]
+        top = float(out.max())
+        out -= top
+        return top
 
     def _level_weights(self, lam: float) -> np.ndarray:
         """Gibbs weights of the levels at temperature λ (stable log-sum-exp)."""
+        w = np.zeros(self.levels.size)
         if math.isinf(lam):
-            w = np.zeros(self.levels.size)
             w[0] = 1.0
             return w
-        a = self.log_mass - lam * (self.levels - self.levels[0])
-        w = np.exp(a - a.max())
-        return w / w.sum()
+        head = w[: self._active(lam)]
+        self._exponent(lam, head)
+        np.exp(head, out=head)
+        return w / head.sum()
 
     def points(
         self, lams: Sequence[float], objective: Callable[[np.ndarray, np.ndarray], np.ndarray]
     ) -> list[FrontierPoint]:
         """Frontier points at temperatures λ: (λ, Cq_λ, KL(q_λ‖q0), slope λ, objective value).
 
-        Vectorised over λ in blocks (memory ≈ 8 MB per block), one objective call for all.
+        O(#levels) per λ with one work buffer; one objective call for the whole batch.
         """
         lams = np.asarray(lams, dtype=np.float64)
-        gaps = self.levels - self.levels[0]
-        finite = np.isfinite(lams)
         excess = np.zeros(lams.size)
         log_z = np.full(lams.size, float(self.log_mass[0]))  # λ = ∞: Z = mass of argmin C
-        block = max(1, (1 << 20) // max(self.levels.size, 1))
-        idx = np.flatnonzero(finite)
-        for start in range(0, idx.size, block):
-            sel = idx[start : start + block]
-            a = self.log_mass[None, :] - lams[sel, None] * gaps[None, :]
-            top = a.max(axis=1, keepdims=True)
-            w = np.exp(a - top)
-            z = w.sum(axis=1)
-            excess[sel] = (w @ gaps) / z
-            log_z[sel] = top[:, 0] + np.log(z)
+        buf = np.empty(self.levels.size)
+        for i, lam in enumerate(lams.tolist()):
+            if math.isinf(lam):
+                continue
+            k = self._active(lam)
+            head = buf[:k]
+            top = self._exponent(lam, head)
+            np.exp(head, out=head)
+            z = float(head.sum())
+            excess[i] = float(head @ self.gaps[:k]) / z
+            log_z[i] = top + math.log(z)
         emp = self.levels[0] + excess
         # KL(q_λ‖q0) = Σ w (log w − log mass) = −λ·(Cq − c_min) − log Z   (Donsker–Varadhan)
-        kl = np.where(finite, -np.where(finite, lams, 0.0) * excess - log_z, -self.log_mass[0])
-        kl = np.maximum(kl, 0.0)
+        finite = np.isfinite(lams)
+        kl = np.maximum(-np.where(finite, lams, 0.0) * excess - log_z, 0.0)
         values = np.asarray(objective(emp, kl), dtype=np.float64).reshape(-1)
         return [
             FrontierPoint(float(t), float(e), float(k), float(t), float(v))
@@ -99,7 +140,7 @@ class GibbsFamily:
         return q
 
 
-def _split(ta: float, tb: float) -> float:
+def _split(ta: float, tb: float, attempt: int = 0) -> float:
     """A temperature strictly inside (ta, tb); ta itself when the arc is below resolution."""
     if ta == 0.0:
         return tb / 8.0
@@ -136,15 +177,15 @@ def solve_exact(
     if family.levels.size == 1:  # every supported policy costs the same: nothing to learn
         (point,) = family.points([0.0], objective)
         return ExactSolution(family.posterior(0.0), 0.0, FrontierSearch(point, 1, 0.0, True))
-    gaps = np.diff(family.levels)
     lam_lo = 1e-3 / family.spread
-    # beyond lam_hi every level but the cheapest has relative weight < e^-50
-    lam_hi = (50.0 + float(family.log_mass.max() - family.log_mass[0])) / float(gaps.min())
-    n_grid = int(min(max(3 * math.log10(max(lam_hi / lam_lo, 10.0)), 8), 60))
+    # beyond lam_hi every level but the cheapest has relative weight < e^-50 (the second
+    # cheapest level is the last to vanish)
+    lam_hi = (50.0 + family.log_mass_range) / float(family.gaps[1])
+    n_grid = int(min(max(math.log10(max(lam_hi / lam_lo, 10.0)), 6), 40))
     grid = np.geomspace(lam_lo, max(lam_hi, 2 * lam_lo), n_grid)
     initial = family.points([0.0, *grid.tolist(), math.inf], objective)
     search = minimize_on_frontier(
-        lambda ts: family.points(ts, objective),
+        lambda ts: list(family.points(ts, objective)),
         objective,
         initial,
         _split,

@@ -22,7 +22,6 @@ what makes optimising q on the same data legitimate.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -32,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from . import bounds
+from ._sums import sum_with_error
 from ._validate import (
     check_choice,
     check_delta,
@@ -139,10 +139,14 @@ def _as_means(
 
 
 def certified_emp_cost(q: np.ndarray, means_upper: np.ndarray) -> float:
-    """An upper bound on Σ q_i·C_i from per-policy upper means (exact sum, then rounded up)."""
-    total = math.fsum((q * means_upper).tolist())  # each product has relative error ≤ u
-    mass = math.fsum(q.tolist())
-    emp = float(np.nextafter(total / mass * (1.0 + 4 * _U), np.inf))
+    """An upper bound on Σ q_i·C_i / Σ q_i from per-policy upper means (rounded up)."""
+    products = q * means_upper  # each within a relative u of the exact product
+    total, total_err = sum_with_error(products)
+    mass, mass_err = sum_with_error(q)
+    upper_total = (float(total) + float(total_err)) * (1.0 + 2 * _U)
+    emp = float(
+        np.nextafter(upper_total / (float(mass) - float(mass_err)) * (1.0 + 2 * _U), np.inf)
+    )
     return min(emp, 1.0)
 
 
@@ -202,7 +206,7 @@ def optimize_posterior(
 
         exact = solve_exact(means, q0, f, **options)
         q, temperature = exact.q, exact.lam
-        status = "optimal" if exact.search.converged else "max_evaluations"
+        status = "optimal" if exact.search.converged else "not certified optimal"
         iterations = exact.search.evaluations
         gap, info = exact.search.gap, {"temperature": exact.lam}
     else:
@@ -210,8 +214,9 @@ def optimize_posterior(
 
         rep = solve_rep(means, q0, f, bounds.kl_categorical, solver_options=options)
         q, iterations, temperature = rep.q, rep.iterations, None
-        status = "optimal" if rep.search.converged else "max_solves"
-        gap, info = rep.search.gap, {"tau": rep.tau, "solves": rep.solves, "backend": "CLARABEL"}
+        status = "optimal" if rep.search.converged else "not certified optimal"
+        gap = rep.search.gap
+        info = {"tau": rep.tau, "solves": rep.solves, "backend": "CLARABEL", **rep.info}
     elapsed = time.perf_counter() - start
     return _certify_q(
         q, q0, means_upper, n, delta, objective, xi, solver, status, iterations, elapsed,
@@ -237,7 +242,7 @@ def _certify_q(
 ) -> PosteriorResult:
     """Recompute every reported number from q alone (the solver's own values are discarded)."""
     q = np.clip(np.asarray(q, dtype=np.float64), 0.0, None)
-    q = q / math.fsum(q.tolist())
+    q = q / float(np.sum(q))
     q.setflags(write=False)
     emp = certified_emp_cost(q, means_upper)
     kl = float(bounds.kl_categorical(q, q0))

@@ -31,7 +31,15 @@ class SolverError(RuntimeError):
 
 
 class RelativeEntropyProgram:
-    """The CVXPY model of K(τ) (built once; τ is a parameter, so re-solves skip compilation)."""
+    """The CVXPY model of K(τ) (built once; τ is a parameter, so re-solves skip compilation).
+
+    KL(q‖q0) is written as Σ q_i·(−log q0_i) − Σ entr(q_i), which equals Σ q_i log(q_i/q0_i) on
+    the simplex; with Clarabel it is markedly more robust than ``rel_entr(q, q0)`` when the
+    posterior is far from the prior (τ near min C).
+    """
+
+    #: settings tried, in order, when Clarabel stops with a numerical failure
+    FALLBACK_SETTINGS: tuple[dict[str, Any], ...] = ({}, {"equilibrate_enable": False})
 
     def __init__(self, means: np.ndarray, prior: np.ndarray) -> None:
         import cvxpy as cp  # imported here: the exact solver and the bound math never need it
@@ -40,23 +48,30 @@ class RelativeEntropyProgram:
         self.q = cp.Variable(means.size, nonneg=True, name="q")
         self.tau = cp.Parameter(name="tau")
         self.cost_constraint = means @ self.q <= self.tau
-        self.problem = cp.Problem(
-            cp.Minimize(cp.sum(cp.rel_entr(self.q, prior))),  # KL(q‖q0)
-            [cp.sum(self.q) == 1, self.cost_constraint],
-        )
+        kl = -np.log(prior) @ self.q - cp.sum(cp.entr(self.q))  # = KL(q‖q0) when Σq = 1
+        self.problem = cp.Problem(cp.Minimize(kl), [cp.sum(self.q) == 1, self.cost_constraint])
 
     def solve(
         self, tau: float, *, solver: str = "CLARABEL", **solver_options: Any
     ) -> tuple[np.ndarray, float, int]:
-        """Solve at level τ; returns (q, dual of Cq ≤ τ, iterations). Raises SolverError."""
+        """Solve at level τ; returns (q, dual of Cq ≤ τ, iterations). Raises SolverError.
+
+        ``solver_options`` go to ``Problem.solve``; if the solve fails numerically, it is
+        retried with each of ``FALLBACK_SETTINGS`` added. Only status ``optimal`` is accepted.
+        """
         self.tau.value = float(tau)
-        try:
-            self.problem.solve(solver=solver, **solver_options)
-        except self._cp.error.SolverError as exc:
-            raise SolverError(f"{solver} failed at tau={tau!r}: {exc}") from exc
-        status = self.problem.status
-        if status != self._cp.OPTIMAL:
-            raise SolverError(f"{solver} ended with status {status!r} at tau={tau!r}")
+        failures = []
+        for extra in self.FALLBACK_SETTINGS:
+            try:
+                self.problem.solve(solver=solver, **{**solver_options, **extra})
+            except self._cp.error.SolverError as exc:
+                failures.append(f"{extra or 'defaults'}: {exc}")
+                continue
+            if self.problem.status == self._cp.OPTIMAL:
+                break
+            failures.append(f"{extra or 'defaults'}: status {self.problem.status!r}")
+        else:
+            raise SolverError(f"{solver} failed at tau={tau!r}: " + "; ".join(failures))
         q = np.clip(np.asarray(self.q.value, dtype=np.float64), 0.0, None)
         dual = float(self.cost_constraint.dual_value)
         stats = self.problem.solver_stats
@@ -121,18 +136,28 @@ def solve_rep(
         counters["solves"] += 1
         return make_point(t, q, dual)
 
+    def split(ta: float, tb: float, attempt: int) -> float:
+        # below ~1e-11 in τ the solver's own accuracy dominates: stop splitting
+        if tb - ta < 1e-11:
+            return ta
+        return ta + (0.5, 0.3, 0.7, 0.15)[attempt % 4] * (tb - ta)
+
+    failures: list[str] = []
+
+    def try_solve(t: float) -> FrontierPoint | None:
+        try:
+            return solve_at(t)
+        except SolverError as exc:  # the search routes around it; recorded in the result
+            failures.append(str(exc))
+            return None
+
     # t = −τ so that, as t grows, the empirical cost falls and KL rises (frontier convention)
     fractions = (0.9, 0.7, 0.5, 0.35, 0.2, 0.1, 0.05, 0.02, 0.005)
-    initial = [make_point(-e_prior, p0, 0.0)]
-    initial += [solve_at(-(c_min + x * (e_prior - c_min))) for x in fractions]
+    grid = [try_solve(-(c_min + x * (e_prior - c_min))) for x in fractions]
+    initial = [make_point(-e_prior, p0, 0.0), *(p for p in grid if p is not None)]
     initial.append(make_point(-c_min, restricted, math.inf))
-
-    def split(ta: float, tb: float) -> float:
-        # below ~1e-11 in τ the solver's own accuracy dominates: stop splitting
-        return ta if tb - ta < 1e-11 else 0.5 * (ta + tb)
-
     search = minimize_on_frontier(
-        lambda ts: [solve_at(t) for t in ts],
+        lambda ts: [try_solve(t) for t in ts],
         objective,
         initial,
         split,
@@ -146,4 +171,5 @@ def solve_rep(
         search,
         counters["iterations"],
         counters["solves"],
+        {"failed_solves": len(failures), "first_failure": failures[0] if failures else None},
     )
