@@ -1,0 +1,527 @@
+"""The paper's training pipeline (Alg. 1) end to end, parallel, deterministic and resumable.
+
+For every generator setting g (``generator``, plus the sweep's grid):
+
+1. sample m synthetic datasets Ŝ_1..Ŝ_m ~ D_gen(g)^l  (Alg. 1, line 5);
+2. train one prior policy per dataset with algorithm A (``pac_certify.es``, a fixed seed each);
+3. **freeze** the prior: parameters, datasets, their SHA-256 and creation times are written to the
+   run folder *before* any real environment is sampled (the PAC-Bayes prior must not depend on S);
+
+then, once for the whole run:
+
+4. sample N real environments S ~ D^N and N_test held-out ones (distinct seeds; N is the largest
+   N of the run and its sweep — each smaller N uses a prefix of the same sample, so every cost is
+   computed once);
+5. evaluate every prior policy on them: the m×N cost matrix C (``costs.npy``) and m×N_test;
+6. optimise the posterior and certify (``pac_certify.certify``), with the held-out costs as
+   validation, for every (g, N) of the sweep;
+7. the data-splitting baseline of Veer et al. 2020 on the same N real environments: its m priors
+   are trained by ES on datasets drawn from the first ``prior_fraction``·N real environments and
+   certified on the remaining ones.
+
+Work is split into units — one ES training, or one policy × one chunk of environments — each
+with its own ``SeedSequence`` spawn key, run on any ``Executor`` and stored atomically in a
+``RunStore`` as soon as it finishes: a re-run of the same config recomputes only what is missing.
+
+Seeds: environment j of dataset i is drawn from ``SeedSequence(prior.seed, spawn_key=(0, i, j))``,
+ES of dataset i uses ``(1, i)``; real environment j uses ``SeedSequence(real.seed, (2, j))``,
+held-out environment j ``(3, j)``; the baseline's dataset i at N uses ``(4, N, i)`` and its ES
+``(5, N, i)``. So every number is a pure function of the config, whatever the backend.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+from .config import RunConfig
+from .errors import InvalidInputError
+from .es import ESConfig, train_es
+from .executors import Executor, cached_task
+from .store import RunStore, json_sha256, npz_bytes, sha256_bytes, utc_now
+
+__all__ = [
+    "BaselineCosts",
+    "CostTables",
+    "ESUnit",
+    "EvalUnit",
+    "compute_costs",
+    "es_config",
+    "run_unit",
+]
+
+SEED_DATASET, SEED_ES, SEED_REAL, SEED_TEST, SEED_BASELINE_DATA, SEED_BASELINE_ES = range(6)
+SEED_SCHEME = (
+    "dataset i env j: SeedSequence(prior.seed, (0, i, j)); ES i: (prior.seed, (1, i)); "
+    "real env j: (real.seed, (2, j)); held-out env j: (real.seed, (3, j)); "
+    "baseline at N, dataset i: (real.seed, (4, N, i)); its ES: (real.seed, (5, N, i))"
+)
+
+Progress = Callable[[str, int, int], None]
+
+
+def _rng(entropy: int, *spawn_key: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=spawn_key))
+
+
+def es_config(config: RunConfig) -> ESConfig:
+    """The ``[es]`` table as an ``ESConfig``."""
+    return ESConfig(**config["es"])
+
+
+# --------------------------------------------------------------------------- work units
+
+
+@dataclass(frozen=True)
+class ESUnit:
+    """Train one policy with algorithm A on one dataset (ES seed: entropy + spawn key)."""
+
+    key: str
+    task: Callable[[], Any]
+    envs: tuple[Any, ...]
+    entropy: int
+    spawn_key: tuple[int, ...]
+    es: ESConfig
+
+
+@dataclass(frozen=True)
+class EvalUnit:
+    """Costs of one policy on one chunk of environments."""
+
+    key: str
+    task: Callable[[], Any]
+    params: np.ndarray
+    envs: tuple[Any, ...]
+
+
+def run_unit(unit: ESUnit | EvalUnit) -> dict[str, np.ndarray]:
+    """Execute one unit (in any worker process); the task is built there from its factory."""
+    task = cached_task(unit.task)
+    if isinstance(unit, ESUnit):
+        seed = np.random.SeedSequence(unit.entropy, spawn_key=unit.spawn_key)
+        res = train_es(
+            task.evaluate, list(unit.envs), task.initial_params(), seed=seed, config=unit.es
+        )
+        return {
+            "mean": np.asarray(res.mean),
+            "std": np.asarray(res.std),
+            "loss_history": np.asarray(res.loss_history),
+            "population_loss": np.asarray(res.population_loss),
+            "n_rollouts": np.array(res.n_rollouts, dtype=np.int64),
+        }
+    costs = np.asarray(task.evaluate(unit.params[None, :], list(unit.envs)), dtype=np.float64)
+    if costs.shape != (1, len(unit.envs)):
+        raise InvalidInputError(
+            f"task.evaluate returned shape {costs.shape}, expected (1, {len(unit.envs)})"
+        )
+    costs = costs[0]
+    if not (np.isfinite(costs).all() and (costs >= 0).all() and (costs <= 1).all()):
+        raise InvalidInputError("task.evaluate returned costs outside [0, 1]")
+    return {"costs": costs}
+
+
+def _looks_done(unit: ESUnit | EvalUnit, arrays: Mapping[str, np.ndarray], dim: int) -> bool:
+    """A stored unit's arrays have the shapes this unit produces (else: recompute it)."""
+    try:
+        if isinstance(unit, ESUnit):
+            t = unit.es.iterations
+            return (
+                arrays["mean"].shape == (dim,)
+                and arrays["std"].shape == (dim,)
+                and arrays["loss_history"].shape == (t + 1,)
+                and arrays["population_loss"].shape == (t,)
+            )
+        costs = arrays["costs"]
+        return costs.shape == (len(unit.envs),) and bool(((costs >= 0) & (costs <= 1)).all())
+    except KeyError:
+        return False
+
+
+def _chunks(n: int, size: int) -> list[tuple[int, int]]:
+    return [(start, min(start + size, n)) for start in range(0, n, size)]
+
+
+# --------------------------------------------------------------------------- results
+
+
+@dataclass(frozen=True)
+class BaselineCosts:
+    """The data-splitting baseline at one N: priors trained on S[:n_prior], bound on the rest."""
+
+    n_envs: int
+    n_prior: int
+    costs: np.ndarray  # m × (n_envs − n_prior), on S[n_prior:n_envs]
+    test_costs: np.ndarray  # m × n_test
+    prior_sha256: str
+
+
+@dataclass(frozen=True)
+class CostTables:
+    """Everything Alg. 1 computes before the posterior: cost matrices and their provenance."""
+
+    generator_points: tuple[dict[str, Any], ...]
+    n_envs_values: tuple[int, ...]
+    real_costs: tuple[np.ndarray, ...]  # per generator point: m × N_max
+    test_costs: tuple[np.ndarray, ...]  # per generator point: m × n_test
+    initial_real_costs: np.ndarray  # the untrained policy θ_0 on the N_max real envs
+    initial_test_costs: np.ndarray
+    baseline: tuple[BaselineCosts, ...]
+    prior: dict[str, Any]  # the frozen prior's index: hashes and creation times
+    real_envs: dict[str, Any]  # seed, count, content hash, creation time
+    test_envs: dict[str, Any]
+    es_final_losses: tuple[np.ndarray, ...]  # per point: L(π_{μ_i}, Ŝ_i), m values
+    es_initial_losses: tuple[np.ndarray, ...]
+    n_rollouts: int  # rollouts represented by all units
+    n_rollouts_computed: int  # rollouts computed in this session
+    timings: dict[str, float] = field(default_factory=dict)
+    units: dict[str, int] = field(default_factory=dict)
+
+
+# --------------------------------------------------------------------------- the pipeline
+
+
+class _Runner:
+    def __init__(
+        self,
+        config: RunConfig,
+        task_factory: Callable[[], Any],
+        executor: Executor,
+        store: RunStore,
+        progress: Progress | None,
+        log: Callable[[str], None] | None,
+    ) -> None:
+        self.config = config
+        self.factory = task_factory
+        self.executor = executor
+        self.store = store
+        self.progress = progress or (lambda phase, done, total: None)
+        self.log = log or (lambda message: None)
+        self.task = cached_task(task_factory)
+        self.dim = int(self.task.policy_dim)
+        self.es = es_config(config)
+        self.rollouts_computed = 0
+        self.compute_seconds = 0.0
+
+    def run_units(self, phase: str, units: Sequence[ESUnit | EvalUnit]) -> dict[str, Any]:
+        results: dict[str, Any] = {}
+        pending = []
+        for unit in units:
+            got = self.store.load_unit(unit.key)
+            if got is not None and _looks_done(unit, got, self.dim):
+                results[unit.key] = got
+            else:
+                pending.append(unit)
+        total = len(units)
+        self.progress(phase, len(results), total)
+        if pending:
+            self.log(f"{phase}: {len(pending)} of {total} units to compute")
+        start = time.perf_counter()
+        for i, out in self.executor.map(run_unit, pending):
+            unit = pending[i]
+            self.store.save_unit(unit.key, out)
+            results[unit.key] = out
+            self.rollouts_computed += _unit_rollouts(unit, out)
+            self.progress(phase, len(results), total)
+        self.compute_seconds += time.perf_counter() - start
+        return results
+
+    # -------------------------------------------------------------- phase 1: the prior
+
+    def datasets(self, p: int, generator: Mapping[str, Any]) -> list[list[Any]]:
+        m, l, seed = (self.config["prior"][k] for k in ("m", "l", "seed"))
+        return [
+            [
+                self.task.sample_generated(_rng(seed, SEED_DATASET, i, j), **generator)
+                for j in range(l)
+            ]
+            for i in range(m)
+        ]
+
+    def train_priors(self, points: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+        """ES for every (generator point, dataset); freeze and hash the prior. Returns its index."""
+        index = self.store.read_json("prior/index.json")
+        if index is not None and self._prior_intact(index):
+            self.log("prior: frozen prior found, reusing it")
+            index["sha256"] = self.store.sha256_of("prior/index.json")
+            return index
+        if self.store.sha256_of("envs/real.json") is not None:
+            raise InvalidInputError(
+                f"{self.store.root}: the frozen prior is missing or damaged but real environments "
+                "were already sampled; re-freezing it now would break the guarantee that the "
+                "prior was fixed before the real data. Start a new run folder"
+            )
+        m, seed = self.config["prior"]["m"], self.config["prior"]["seed"]
+        all_datasets = [self.datasets(p, g) for p, g in enumerate(points)]
+        units = [
+            ESUnit(f"prior/p{p}/es/{i}", self.factory, tuple(ds[i]), seed, (SEED_ES, i), self.es)
+            for p, ds in enumerate(all_datasets)
+            for i in range(m)
+        ]
+        results = self.run_units("prior ES", units)
+        records = []
+        for p, (generator, datasets) in enumerate(zip(points, all_datasets, strict=True)):
+            rows = [results[f"prior/p{p}/es/{i}"] for i in range(m)]
+            records.append(self._freeze(f"prior/p{p}", generator, datasets, rows))
+        index = {
+            "frozen": utc_now(),
+            "points": records,
+            "task": self._task_identity(),
+            "seed": seed,
+            "seed_scheme": SEED_SCHEME,
+            "es": self.es.to_dict(),
+            "pac_certify_version": __version__,
+        }
+        index["sha256"] = self.store.write_json("prior/index.json", index)
+        return index
+
+    def _task_identity(self) -> dict[str, Any]:
+        return {"name": self.config["task"], "params": self.config["task_params"]}
+
+    def _freeze(self, folder, generator, datasets, rows) -> dict[str, Any]:
+        created = utc_now()
+        datasets_sha = self.store.write_json(f"{folder}/datasets.json", datasets)
+        params = {k: np.stack([r[k] for r in rows]) for k in ("mean", "std", "loss_history")}
+        params["population_loss"] = np.stack([r["population_loss"] for r in rows])
+        params_sha = self.store.write_file(f"{folder}/params.npz", npz_bytes(params))
+        return {
+            "generator": dict(generator),
+            "m": len(datasets),
+            "l": len(datasets[0]),
+            "policy_dim": self.dim,
+            "datasets_file": f"{folder}/datasets.json",
+            "datasets_sha256": datasets_sha,
+            "datasets_content_sha256": json_sha256(datasets),
+            "params_file": f"{folder}/params.npz",
+            "params_sha256": params_sha,
+            "created": created,
+        }
+
+    def _prior_intact(self, index: Mapping[str, Any]) -> bool:
+        for record in index.get("points", []):
+            for kind in ("datasets", "params"):
+                if self.store.sha256_of(record[f"{kind}_file"]) != record[f"{kind}_sha256"]:
+                    return False
+                if self.store.read_file(record[f"{kind}_file"]) is None:
+                    return False
+        return True
+
+    def prior_params(self, record: Mapping[str, Any]) -> dict[str, np.ndarray]:
+        from .store import read_npz_bytes
+
+        data = self.store.read_file(record["params_file"])
+        if data is None:
+            raise InvalidInputError(f"the frozen prior file {record['params_file']} is damaged")
+        return read_npz_bytes(data)
+
+    # -------------------------------------------------------------- phase 2: real envs
+
+    def real_envs(self, prior_index: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Sample (or reload) S and the held-out set; refuses to run before the prior is frozen."""
+        real = self.store.read_json("envs/real.json")
+        test = self.store.read_json("envs/test.json")
+        if real is not None and test is not None:
+            return real, test
+        seed = self.config["real"]["seed"]
+        n_max, n_test = self.config.max_n_envs, self.config["real"]["n_test"]
+        prior_sha = self.store.sha256_of("prior/index.json")
+        if prior_sha is None or prior_sha != prior_index.get("sha256"):
+            raise InvalidInputError("internal error: real environments requested before the prior")
+        out = []
+        for name, domain, count in (("real", SEED_REAL, n_max), ("test", SEED_TEST, n_test)):
+            specs = [self.task.sample_real(_rng(seed, domain, j)) for j in range(count)]
+            record = {
+                "created": utc_now(),
+                "seed": seed,
+                "n": count,
+                "prior_index_sha256": prior_sha,
+                "specs_sha256": json_sha256(specs),
+                "specs": specs,
+            }
+            self.store.write_json(f"envs/{name}.json", record)
+            out.append(record)
+        return out[0], out[1]
+
+    # -------------------------------------------------------------- phase 3: costs
+
+    def eval_units(self, prefix: str, params: np.ndarray, envs: Sequence[Any]) -> list[EvalUnit]:
+        size = self.config["execution"]["chunk_size"]
+        return [
+            EvalUnit(f"{prefix}/{i}/{c}", self.factory, params[i], tuple(envs[a:b]))
+            for i in range(params.shape[0])
+            for c, (a, b) in enumerate(_chunks(len(envs), size))
+        ]
+
+    @staticmethod
+    def gather(results: Mapping[str, Any], prefix: str, m: int, n: int, size: int) -> np.ndarray:
+        out = np.empty((m, n))
+        for i in range(m):
+            for c, (a, b) in enumerate(_chunks(n, size)):
+                out[i, a:b] = results[f"{prefix}/{i}/{c}"]["costs"]
+        return out
+
+    def baseline_setup(self, real_specs: Sequence[Any]) -> list[dict[str, Any]]:
+        cfg, m, l = self.config, self.config["prior"]["m"], self.config["prior"]["l"]
+        seed = cfg["real"]["seed"]
+        setups = []
+        for n in cfg.n_envs_values():
+            n_prior = math.floor(cfg["baseline"]["prior_fraction"] * n)
+            size = min(l, n_prior)
+            picks = [
+                _rng(seed, SEED_BASELINE_DATA, n, i).choice(n_prior, size=size, replace=False)
+                for i in range(m)
+            ]
+            units = [
+                ESUnit(
+                    f"baseline/N{n}/es/{i}",
+                    self.factory,
+                    tuple(real_specs[j] for j in picks[i].tolist()),
+                    seed,
+                    (SEED_BASELINE_ES, n, i),
+                    self.es,
+                )
+                for i in range(m)
+            ]
+            setups.append({"n_envs": n, "n_prior": n_prior, "picks": picks, "es_units": units})
+        return setups
+
+
+def _unit_rollouts(unit: ESUnit | EvalUnit, out: Mapping[str, np.ndarray]) -> int:
+    if isinstance(unit, ESUnit):
+        return int(out["n_rollouts"])
+    return len(unit.envs)
+
+
+def _check_generator_keys(task: Any, points: Sequence[Mapping[str, Any]]) -> None:
+    known = dict(getattr(task, "generator_defaults", {}) or {})
+    for point in points:
+        unknown = sorted(set(point) - set(known))
+        if unknown:
+            raise InvalidInputError(
+                f"unknown generator parameter {unknown[0]!r} for task {task.name!r} "
+                f"(known: {', '.join(sorted(known)) or 'none'})"
+            )
+
+
+def compute_costs(
+    config: RunConfig,
+    *,
+    task_factory: Callable[[], Any],
+    executor: Executor,
+    store: RunStore,
+    progress: Progress | None = None,
+    log: Callable[[str], None] | None = None,
+) -> CostTables:
+    """Alg. 1 up to the cost matrices (steps 1-5 and the baseline's costs), resumable.
+
+    ``task_factory`` is a picklable zero-argument callable returning the task (e.g.
+    ``executors.RegisteredTask.of(name, params)``); it is called once per worker process.
+    """
+    if store.config_hash != config.hash:
+        raise InvalidInputError("the run folder belongs to another config")
+    t0 = time.perf_counter()
+    runner = _Runner(config, task_factory, executor, store, progress, log)
+    points = config.generator_points()
+    _check_generator_keys(runner.task, points)
+    m, size = config["prior"]["m"], config["execution"]["chunk_size"]
+    timings: dict[str, float] = {}
+
+    prior = runner.train_priors(points)
+    timings["prior"] = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    real, test = runner.real_envs(prior)
+    real_specs, test_specs = real["specs"], test["specs"]
+    n_max, n_test = len(real_specs), len(test_specs)
+    timings["sample_real"] = time.perf_counter() - t1
+
+    t2 = time.perf_counter()
+    params = [runner.prior_params(record)["mean"] for record in prior["points"]]
+    theta0 = np.asarray(runner.task.initial_params(), dtype=np.float64)[None, :]
+    units: list[ESUnit | EvalUnit] = []
+    for p, mean in enumerate(params):
+        units += runner.eval_units(f"costs/p{p}/real", mean, real_specs)
+        units += runner.eval_units(f"costs/p{p}/test", mean, test_specs)
+    units += runner.eval_units("costs/initial/real", theta0, real_specs)
+    units += runner.eval_units("costs/initial/test", theta0, test_specs)
+    setups = runner.baseline_setup(real_specs) if config["baseline"]["enabled"] else []
+    for setup in setups:
+        units += setup["es_units"]
+    results = runner.run_units("real costs", units)
+    timings["real_costs"] = time.perf_counter() - t2
+
+    t3 = time.perf_counter()
+    baseline_units: list[ESUnit | EvalUnit] = []
+    for setup in setups:
+        n, n_prior = setup["n_envs"], setup["n_prior"]
+        rows = [results[u.key] for u in setup["es_units"]]
+        setup["mean"] = np.stack([r["mean"] for r in rows])
+        setup["sha256"] = sha256_bytes(npz_bytes({"mean": setup["mean"]}))
+        baseline_units += runner.eval_units(
+            f"baseline/N{n}/real", setup["mean"], real_specs[n_prior:n]
+        )
+        baseline_units += runner.eval_units(f"baseline/N{n}/test", setup["mean"], test_specs)
+    base_results = runner.run_units("baseline costs", baseline_units)
+    timings["baseline_costs"] = time.perf_counter() - t3
+
+    baseline = tuple(
+        BaselineCosts(
+            n_envs=s["n_envs"],
+            n_prior=s["n_prior"],
+            costs=runner.gather(
+                base_results, f"baseline/N{s['n_envs']}/real", m, s["n_envs"] - s["n_prior"], size
+            ),
+            test_costs=runner.gather(
+                base_results, f"baseline/N{s['n_envs']}/test", m, n_test, size
+            ),
+            prior_sha256=s["sha256"],
+        )
+        for s in setups
+    )
+    es_final, es_initial = [], []
+    for record in prior["points"]:
+        hist = runner.prior_params(record)["loss_history"]
+        es_final.append(hist[:, -1].copy())
+        es_initial.append(hist[:, 0].copy())
+    n_rollouts = sum(_unit_rollouts(u, results[u.key]) for u in units)
+    n_rollouts += sum(_unit_rollouts(u, base_results[u.key]) for u in baseline_units)
+    n_rollouts += int(m * len(points) * _es_rollouts(runner.es, config["prior"]["l"]))
+    timings["total"] = time.perf_counter() - t0
+    timings["compute"] = runner.compute_seconds
+    stats = store.stats
+    strip = {k: v for k, v in real.items() if k != "specs"}
+    strip_test = {k: v for k, v in test.items() if k != "specs"}
+    return CostTables(
+        generator_points=tuple(dict(p) for p in points),
+        n_envs_values=tuple(config.n_envs_values()),
+        real_costs=tuple(
+            runner.gather(results, f"costs/p{p}/real", m, n_max, size) for p in range(len(points))
+        ),
+        test_costs=tuple(
+            runner.gather(results, f"costs/p{p}/test", m, n_test, size) for p in range(len(points))
+        ),
+        initial_real_costs=runner.gather(results, "costs/initial/real", 1, n_max, size)[0],
+        initial_test_costs=runner.gather(results, "costs/initial/test", 1, n_test, size)[0],
+        baseline=baseline,
+        prior=dict(prior),
+        real_envs=strip,
+        test_envs=strip_test,
+        es_final_losses=tuple(es_final),
+        es_initial_losses=tuple(es_initial),
+        n_rollouts=n_rollouts,
+        n_rollouts_computed=runner.rollouts_computed,
+        timings=timings,
+        units={
+            "computed": len(stats.computed),
+            "reused": stats.reused,
+            "corrupt": len(stats.corrupt),
+        },
+    )
+
+
+def _es_rollouts(es: ESConfig, l: int) -> int:
+    return es.iterations * (2 * es.pairs + 1) * l + l
