@@ -51,8 +51,11 @@ __all__ = [
     "CostTables",
     "ESUnit",
     "EvalUnit",
+    "RunResult",
+    "SweepPoint",
     "compute_costs",
     "es_config",
+    "run_pipeline",
     "run_unit",
 ]
 
@@ -525,3 +528,253 @@ def compute_costs(
 
 def _es_rollouts(es: ESConfig, l: int) -> int:
     return es.iterations * (2 * es.pairs + 1) * l + l
+
+
+# --------------------------------------------------------------------------- certification
+
+
+@dataclass(frozen=True)
+class SweepPoint:
+    """One cell of the paper's Fig. 3 / Table I: a generator setting g and a number N.
+
+    ``bound`` and ``test_cost`` are ours (generative-model prior, all N envs for the bound);
+    ``baseline_*`` are the data-splitting baseline's at the same N (``None`` when disabled).
+    Each bound holds at level δ on its own; choosing the best cell after the fact is not covered.
+    """
+
+    generator: dict[str, Any]
+    n_envs: int
+    bound: float
+    emp_cost: float
+    kl: float
+    test_cost: float | None  # held-out cost of the posterior q (Σ_i q_i mean_j C_test[i, j])
+    prior_test_cost: float | None  # held-out cost of the uniform prior q0
+    best_prior_test_cost: float | None  # held-out cost of the single best prior policy
+    baseline_bound: float | None = None
+    baseline_emp_cost: float | None = None
+    baseline_test_cost: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """Everything a report of one pipeline run needs (numbers, not files)."""
+
+    run_dir: str
+    config: dict[str, Any]
+    config_hash: str
+    certificate: Any  # pac_certify.Certificate of the main (generator, N) setting
+    costs: np.ndarray  # m×N (costs.npy)
+    test_costs: np.ndarray  # m×N_test (costs_test.npy)
+    sweep: tuple[SweepPoint, ...]
+    initial_test_cost: float | None  # the untrained policy θ_0 on the held-out envs
+    prior_test_costs: tuple[float, ...]  # each prior policy on the held-out envs
+    timings: dict[str, float]
+    n_rollouts: int
+    n_rollouts_computed: int
+    rollouts_per_s: float | None
+    units: dict[str, int]
+    tables: CostTables = field(repr=False)
+
+    @property
+    def bound(self) -> float:
+        return float(self.certificate.bound)
+
+    @property
+    def test_cost(self) -> float | None:
+        validation = self.certificate.validation
+        return None if not validation else float(validation["emp_cost"])
+
+    def summary(self) -> dict[str, Any]:
+        """A JSON-serialisable digest (what ``result.json`` and ``pac-certify run --json`` show)."""
+        main = next(
+            (
+                p
+                for p in self.sweep
+                if p.generator == self.tables.generator_points[0]
+                and p.n_envs == self.config["real"]["n_envs"]
+            ),
+            None,
+        )
+        return {
+            "run_dir": self.run_dir,
+            "config_hash": self.config_hash,
+            "task": self.config["task"],
+            "preset": self.config["preset"],
+            "bound": self.bound,
+            "bound_kind": self.certificate.bound_kind,
+            "delta": self.certificate.delta,
+            "n_envs": self.certificate.n_envs,
+            "m": self.certificate.m,
+            "emp_cost": self.certificate.emp_cost,
+            "kl": self.certificate.kl,
+            "test_cost": self.test_cost,
+            "n_test": self.test_costs.shape[1],
+            "initial_test_cost": self.initial_test_cost,
+            "prior_test_costs": list(self.prior_test_costs),
+            "baseline_bound": None if main is None else main.baseline_bound,
+            "baseline_test_cost": None if main is None else main.baseline_test_cost,
+            "sweep": [p.to_dict() for p in self.sweep],
+            "timings": dict(self.timings),
+            "n_rollouts": self.n_rollouts,
+            "n_rollouts_computed": self.n_rollouts_computed,
+            "rollouts_per_s": self.rollouts_per_s,
+            "units": dict(self.units),
+        }
+
+
+def _mean(x: np.ndarray) -> float:
+    return math.fsum(np.asarray(x, dtype=np.float64).ravel().tolist()) / x.size
+
+
+def _held_out(q: np.ndarray, test: np.ndarray) -> float | None:
+    """Σ_i q_i · (1/N_test) Σ_j C_test[i, j]: the posterior's held-out cost estimate."""
+    if test.shape[1] == 0:
+        return None
+    per_policy = np.array([_mean(row) for row in test])
+    return math.fsum((np.asarray(q) * per_policy).tolist())
+
+
+def run_pipeline(
+    config: RunConfig,
+    *,
+    task_factory: Callable[[], Any],
+    executor: Executor,
+    store: RunStore,
+    progress: Progress | None = None,
+    log: Callable[[str], None] | None = None,
+) -> RunResult:
+    """Alg. 1 end to end: costs (``compute_costs``), then posterior, certificate and comparisons.
+
+    The main certificate is for the first generator setting (``[generator]``) at N =
+    ``real.n_envs``, with the held-out costs as validation and the sweep and baseline tables as
+    ``comparisons``. Writes ``costs.npy``, ``costs_test.npy``, ``certificate.json`` and
+    ``result.json`` into the run folder. Guarantee (Theorem 2 of the paper): with probability
+    ≥ 1 − δ over the N real environments, the posterior's expected cost is ≤ the bound, because
+    the prior (datasets, ES seeds, parameters) was frozen and hashed before S was sampled.
+    """
+    from .certify import certify, data_splitting_baseline
+    from .posterior import optimize_posterior
+
+    tables = compute_costs(
+        config,
+        task_factory=task_factory,
+        executor=executor,
+        store=store,
+        progress=progress,
+        log=log,
+    )
+    t0 = time.perf_counter()
+    cert_cfg = config["certify"]
+    delta, objective, solver = cert_cfg["delta"], cert_cfg["objective"], cert_cfg["solver"]
+    n_main = config["real"]["n_envs"]
+    n_test = tables.test_costs[0].shape[1]
+    baseline_by_n = {}
+    for b in tables.baseline:
+        res = data_splitting_baseline(
+            b.costs, n_prior_envs=b.n_prior, delta=delta, objective=objective
+        )
+        res["test_cost"] = _held_out(np.asarray(res["q"]), b.test_costs)
+        res["prior_sha256"] = b.prior_sha256
+        baseline_by_n[b.n_envs] = res
+    sweep = []
+    for p, generator in enumerate(tables.generator_points):
+        test = tables.test_costs[p]
+        per_policy = [_mean(row) for row in test] if n_test else []
+        for n in tables.n_envs_values:
+            res = optimize_posterior(
+                tables.real_costs[p][:, :n], delta=delta, objective=objective, solver=solver
+            )
+            base = baseline_by_n.get(n)
+            sweep.append(
+                SweepPoint(
+                    generator=dict(generator),
+                    n_envs=n,
+                    bound=float(min(res.bounds.values())),
+                    emp_cost=float(res.emp_cost),
+                    kl=float(res.kl),
+                    test_cost=_held_out(np.asarray(res.q), test),
+                    prior_test_cost=_mean(test) if n_test else None,
+                    best_prior_test_cost=min(per_policy) if n_test else None,
+                    baseline_bound=None if base is None else float(base["bound"]),
+                    baseline_emp_cost=None if base is None else float(base["emp_cost"]),
+                    baseline_test_cost=None if base is None else base["test_cost"],
+                )
+            )
+    costs = np.ascontiguousarray(tables.real_costs[0][:, :n_main])
+    test_costs = np.ascontiguousarray(tables.test_costs[0])
+    costs_sha = store.write_npy("costs.npy", costs)
+    test_sha = store.write_npy("costs_test.npy", test_costs)
+    initial_test = _mean(tables.initial_test_costs) if n_test else None
+    comparisons = {
+        "baseline": [
+            {"n_envs": n, **{k: v for k, v in b.items() if k != "q"}, "q": list(b["q"])}
+            for n, b in sorted(baseline_by_n.items())
+        ],
+        "sweep": [p.to_dict() for p in sweep],
+        "sweep_note": (
+            "every sweep cell is a separate certificate at level delta; picking the best cell "
+            "after seeing the results is not covered by any of them"
+        ),
+        "initial_policy": {
+            "test_cost": initial_test,
+            "real_cost": _mean(tables.initial_real_costs[:n_main]),
+        },
+        "es": {
+            "final_losses": [x.tolist() for x in tables.es_final_losses],
+            "initial_losses": [x.tolist() for x in tables.es_initial_losses],
+        },
+    }
+    provenance = {
+        "pipeline": "generative-model prior (Alg. 1 of the paper)",
+        "config": config.to_dict(),
+        "config_hash": config.hash,
+        "config_sources": list(config.sources),
+        "run_created": store.created,
+        "prior": {k: v for k, v in tables.prior.items()},
+        "real_envs": dict(tables.real_envs),
+        "test_envs": dict(tables.test_envs),
+        "seed_scheme": SEED_SCHEME,
+        "prior_frozen_before_real_envs": tables.prior["frozen"] < tables.real_envs["created"],
+        "pac_certify_version": __version__,
+    }
+    certificate = certify(
+        costs,
+        delta=delta,
+        objective=objective,
+        solver=solver,
+        policy_names=[f"prior_{i}" for i in range(costs.shape[0])],
+        validation_costs=test_costs if n_test else None,
+        comparisons=comparisons,
+        provenance=provenance,
+        inputs={
+            "costs": {"path": "costs.npy", "sha256": costs_sha},
+            "validation_costs": {"path": "costs_test.npy", "sha256": test_sha},
+        },
+        created=store.created,
+    )
+    store.write_file("certificate.json", (certificate.to_json() + "\n").encode())
+    timings = dict(tables.timings)
+    timings["certify"] = time.perf_counter() - t0
+    computed = tables.n_rollouts_computed
+    result = RunResult(
+        run_dir=str(store.root),
+        config=config.to_dict(),
+        config_hash=config.hash,
+        certificate=certificate,
+        costs=costs,
+        test_costs=test_costs,
+        sweep=tuple(sweep),
+        initial_test_cost=initial_test,
+        prior_test_costs=tuple(_mean(row) for row in test_costs) if n_test else (),
+        timings=timings,
+        n_rollouts=tables.n_rollouts,
+        n_rollouts_computed=computed,
+        rollouts_per_s=computed / timings["compute"] if computed and timings["compute"] else None,
+        units=dict(tables.units),
+        tables=tables,
+    )
+    store.write_json("result.json", result.summary())
+    return result

@@ -78,6 +78,11 @@ def json_sha256(obj: Any) -> str:
     return sha256_bytes(canonical_json(obj).encode())
 
 
+def _c_order(arr: np.ndarray) -> np.ndarray:
+    """C-contiguous, keeping 0-d arrays 0-d (``np.ascontiguousarray`` would make them 1-d)."""
+    return arr if arr.flags.c_contiguous else np.array(arr, order="C")
+
+
 def npz_bytes(arrays: Mapping[str, np.ndarray]) -> bytes:
     """An ``.npz`` archive of ``arrays`` with deterministic bytes (sorted names, fixed dates)."""
     buf = io.BytesIO()
@@ -87,7 +92,7 @@ def npz_bytes(arrays: Mapping[str, np.ndarray]) -> bytes:
             if arr.dtype == object:
                 raise InvalidInputError(f"array {name!r} has dtype object; refusing to pickle it")
             member = io.BytesIO()
-            np.lib.format.write_array(member, np.ascontiguousarray(arr), allow_pickle=False)
+            np.lib.format.write_array(member, _c_order(arr), allow_pickle=False)
             info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
             info.external_attr = 0o644 << 16
             zf.writestr(info, member.getvalue())
@@ -300,7 +305,7 @@ class RunStore:
 
     def write_npy(self, relpath: str, arr: np.ndarray) -> str:
         buf = io.BytesIO()
-        np.lib.format.write_array(buf, np.ascontiguousarray(arr), allow_pickle=False)
+        np.lib.format.write_array(buf, _c_order(np.asarray(arr)), allow_pickle=False)
         return self.write_file(relpath, buf.getvalue())
 
     def read_file(self, relpath: str) -> bytes | None:

@@ -1,0 +1,201 @@
+"""``pac-certify run``: the generative-prior pipeline (the paper's Alg. 1) as one command.
+
+    pac-certify run --task toy --preset smoke --out RUN/
+    pac-certify run CONFIG.toml --out RUN/ [--backend dask --scheduler tcp://HOST:8786]
+
+Re-running the same command on the same ``--out`` folder resumes: finished units are reused, only
+missing or corrupt ones are recomputed. A different config on an existing folder is refused.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from typing import Any
+
+from ..errors import InvalidInputError
+from ._output import emit_json, fmt
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "run",
+        help="run the generative-prior pipeline (train priors, certify, validate)",
+        description="Run Alg. 1 end to end: synthetic datasets → ES priors (frozen, hashed) → "
+        "real and held-out environments → cost matrices → posterior and certificate, plus "
+        "the data-splitting baseline and the sweeps of the config. Resumable.",
+    )
+    parser.add_argument("config", nargs="?", help="run config (TOML); optional with --task")
+    parser.add_argument("--task", help="registered task (see `pac-certify tasks`)")
+    parser.add_argument("--preset", help="named preset of the task, e.g. smoke, laptop, paper")
+    parser.add_argument("--out", required=True, help="run folder (created, or resumed)")
+    parser.add_argument(
+        "--backend", choices=("serial", "process", "dask", "ray"), help="default: process"
+    )
+    parser.add_argument("--workers", type=int, help="worker processes (0 = all cores)")
+    parser.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://HOST:8786")
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one config key, e.g. --set prior.m=10 (repeatable)",
+    )
+    parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+    parser.add_argument("--quiet", action="store_true", help="no progress output")
+    parser.set_defaults(handler=run)
+
+
+class _Progress:
+    """A tqdm bar per phase on a terminal; plain log lines (about every 10%) otherwise."""
+
+    def __init__(self, quiet: bool) -> None:
+        self.quiet = quiet
+        self.tty = sys.stderr.isatty()
+        self.bars: dict[str, Any] = {}
+        self.last: dict[str, int] = {}
+        try:
+            import tqdm
+
+            self._tqdm = tqdm.tqdm if self.tty else None
+        except ImportError:
+            self._tqdm = None
+
+    def log(self, message: str) -> None:
+        if not self.quiet:
+            print(f"pac-certify: {message}", file=sys.stderr, flush=True)
+
+    def __call__(self, phase: str, done: int, total: int) -> None:
+        if self.quiet or total == 0:
+            return
+        if self._tqdm is not None:
+            bar = self.bars.get(phase)
+            if bar is None:
+                bar = self.bars[phase] = self._tqdm(total=total, desc=phase, unit="unit")
+            bar.n = done
+            bar.refresh()
+            if done >= total:
+                bar.close()
+            return
+        step = max(1, total // 10)
+        last = self.last.get(phase)
+        if last is None or done >= total or done - last >= step:
+            self.last[phase] = done
+            print(f"pac-certify: {phase}: {done}/{total} units", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        for bar in self.bars.values():
+            bar.close()
+
+
+def _config(args: argparse.Namespace):
+    import simulators
+
+    from ..config import load_toml, merge_overrides, parse_override, resolve_config
+
+    user = load_toml(args.config) if args.config else {}
+    source = args.config or "config"
+    if not isinstance(user.get("task", ""), str):
+        raise InvalidInputError(f"task in {source} must be a string")
+    name = args.task or user.get("task")
+    if not name:
+        raise InvalidInputError("no task given: pass --task NAME or a CONFIG.toml with task = ...")
+    overrides = merge_overrides([parse_override(item) for item in args.overrides])
+    cli: dict[str, Any] = {"task": name}
+    if args.preset:
+        cli["preset"] = args.preset
+    execution = {
+        key: value
+        for key, value in (
+            ("backend", args.backend),
+            ("workers", args.workers),
+            ("scheduler", args.scheduler),
+        )
+        if value is not None
+    }
+    if execution:
+        cli["execution"] = execution
+    task = simulators.make(name)  # presets come from the task; built with default arguments
+    try:
+        presets = task.presets()
+    finally:
+        task.close()
+    return resolve_config(
+        user, presets=presets, overrides=merge_overrides([overrides, cli]), source=source
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from .. import __version__
+    from ..executors import RegisteredTask, make_executor
+    from ..pipeline import run_pipeline
+    from ..store import RunStore
+
+    start = time.perf_counter()
+    config = _config(args)
+    progress = _Progress(args.quiet or args.json)
+    execution = config["execution"]
+    store = RunStore(
+        args.out,
+        config_hash=config.hash,
+        identity=config.identity(),
+        config_toml=config.to_toml(),
+        version=__version__,
+    )
+    try:
+        progress.log(
+            f"task {config['task']!r}"
+            + (f" preset {config['preset']!r}" if config["preset"] else "")
+            + f", config {config.hash[:12]}, run folder {args.out}"
+        )
+        with make_executor(
+            execution["backend"], workers=execution["workers"], scheduler=execution["scheduler"]
+        ) as executor:
+            progress.log(f"backend {executor.name} with {executor.workers} worker(s)")
+            result = run_pipeline(
+                config,
+                task_factory=RegisteredTask.of(config["task"], config["task_params"]),
+                executor=executor,
+                store=store,
+                progress=progress,
+                log=progress.log,
+            )
+    finally:
+        progress.close()
+        store.close()
+    elapsed = time.perf_counter() - start
+    summary = result.summary() | {"elapsed": elapsed}
+    if args.json:
+        emit_json(summary)
+        return 0
+    _print_summary(summary)
+    return 0
+
+
+def _print_summary(s: dict[str, Any]) -> None:
+    print(f"run folder:     {s['run_dir']}  (certificate.json, costs.npy, result.json)")
+    print(
+        f"bound:          B = {fmt(s['bound'], 4)}  ({s['bound_kind']}, δ = {fmt(s['delta'])}, "
+        f"N = {s['n_envs']}, m = {s['m']})"
+    )
+    print(f"empirical cost: {fmt(s['emp_cost'], 4)}  KL(q‖q0) = {fmt(s['kl'], 4)}")
+    if s["test_cost"] is not None:
+        print(
+            f"held-out cost:  {fmt(s['test_cost'], 4)} on {s['n_test']} envs "
+            f"(untrained policy: {fmt(s['initial_test_cost'], 4)})"
+        )
+    if s["baseline_bound"] is not None:
+        print(
+            f"baseline:       B = {fmt(s['baseline_bound'], 4)}, held-out "
+            f"{fmt(s['baseline_test_cost'], 4)} (data splitting, Veer et al. 2020, same N)"
+        )
+    rate = s["rollouts_per_s"]
+    units = s["units"]
+    print(
+        f"time:           {s['elapsed']:.1f} s; {s['n_rollouts_computed']:,} rollouts computed"
+        + (f" ({rate:,.0f} rollouts/s)" if rate else "")
+        + f"; units computed {units['computed']}, reused {units['reused']}"
+        + (f", corrupt {units['corrupt']}" if units["corrupt"] else "")
+    )
