@@ -44,7 +44,7 @@ from .config import RunConfig
 from .errors import InvalidInputError
 from .es import ESConfig, train_es
 from .executors import Executor, cached_task
-from .store import RunStore, json_sha256, npz_bytes, sha256_bytes, utc_now
+from .store import RunStore, json_sha256, npz_bytes, read_npz_bytes, sha256_bytes, utc_now
 
 __all__ = [
     "BaselineCosts",
@@ -315,8 +315,6 @@ class _Runner:
         return True
 
     def prior_params(self, record: Mapping[str, Any]) -> dict[str, np.ndarray]:
-        from .store import read_npz_bytes
-
         data = self.store.read_file(record["params_file"])
         if data is None:
             raise InvalidInputError(f"the frozen prior file {record['params_file']} is damaged")
