@@ -545,6 +545,7 @@ class SweepPoint:
     bound: float
     emp_cost: float
     kl: float
+    prior_bound: float  # the bound of the uniform prior itself (q = q0, KL = 0): what q gains
     test_cost: float | None  # held-out cost of the posterior q (Σ_i q_i mean_j C_test[i, j])
     prior_test_cost: float | None  # held-out cost of the uniform prior q0
     best_prior_test_cost: float | None  # held-out cost of the single best prior policy
@@ -653,6 +654,7 @@ def run_pipeline(
     ≥ 1 − δ over the N real environments, the posterior's expected cost is ≤ the bound, because
     the prior (datasets, ES seeds, parameters) was frozen and hashed before S was sampled.
     """
+    from . import bounds
     from .certify import certify, data_splitting_baseline
     from .posterior import optimize_posterior
 
@@ -682,8 +684,16 @@ def run_pipeline(
         test = tables.test_costs[p]
         per_policy = [_mean(row) for row in test] if n_test else []
         for n in tables.n_envs_values:
-            res = optimize_posterior(
-                tables.real_costs[p][:, :n], delta=delta, objective=objective, solver=solver
+            sub = tables.real_costs[p][:, :n]
+            res = optimize_posterior(sub, delta=delta, objective=objective, solver=solver)
+            at_prior = _mean(sub)  # Ĉ(q0) for the uniform prior
+            prior_bound = min(
+                float(fn(at_prior, 0.0, n, delta))
+                for fn in (
+                    bounds.pac_bayes_kl,
+                    bounds.pac_bayes_quadratic,
+                    bounds.pac_bayes_mcallester,
+                )
             )
             base = baseline_by_n.get(n)
             sweep.append(
@@ -693,6 +703,7 @@ def run_pipeline(
                     bound=float(min(res.bounds.values())),
                     emp_cost=float(res.emp_cost),
                     kl=float(res.kl),
+                    prior_bound=prior_bound,
                     test_cost=_held_out(np.asarray(res.q), test),
                     prior_test_cost=_mean(test) if n_test else None,
                     best_prior_test_cost=min(per_policy) if n_test else None,

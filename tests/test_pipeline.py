@@ -71,6 +71,7 @@ def test_trained_priors_beat_the_untrained_policy_and_the_posterior_helps(smoke)
     main = next(p for p in result.sweep if p.n_envs == 300)
     # the posterior picks the better priors: lower held-out cost than the uniform prior q0
     assert main.test_cost < main.prior_test_cost
+    assert main.bound < main.prior_bound - 0.01  # and a tighter certificate than q = q0
     assert result.certificate.kl > 0.0
 
 
