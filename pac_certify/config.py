@@ -8,6 +8,14 @@ replaced whole (so a user can switch a preset's sweep off with ``sweep.generator
 Every key is checked: an unknown key, a wrong type or a value out of range raises
 ``InvalidInputError`` naming the key and where it came from ("prior.mm in run.toml: unknown key").
 
+Presets, the contract for task plugins: ``Task.presets()`` returns ``{name: partial_config}`` with
+at least ``smoke``, ``laptop`` and ``paper``; each partial config uses only the keys of ``SCHEMA``
+(any other key is an error naming the preset), never sets ``task`` to another task and never
+sets ``preset``. ``generator`` and ``sweep.generator`` keys must be keyword arguments of the
+task's ``sample_generated`` (listed in ``Task.generator_defaults``); ``task_params`` are its
+constructor arguments. ``presets()`` is called on a task built with default arguments, so the
+constructor must be cheap (no simulator started before the first rollout).
+
 ``RunConfig.hash`` is the SHA-256 of the canonical JSON of the resolved config *without*
 ``execution.backend``, ``execution.workers`` and ``execution.scheduler``: those only decide where
 the work runs and provably do not change any number (the results are bitwise identical on every
