@@ -655,7 +655,7 @@ def run_pipeline(
     the prior (datasets, ES seeds, parameters) was frozen and hashed before S was sampled.
     """
     from . import bounds
-    from .certify import certify, data_splitting_baseline
+    from .certification import certify, data_splitting_baseline
     from .posterior import optimize_posterior
 
     tables = compute_costs(
