@@ -17,6 +17,7 @@ All numbers come from one run on this machine, so compare the ratios, not the ab
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import tempfile
 import time
@@ -45,12 +46,21 @@ def _workload(n_policies: int, n_envs: int, chunk: int):
     return task, thetas, envs, units
 
 
-def _timed_map(executor, units) -> tuple[float, np.ndarray]:
+def _cpu_timed_unit(unit):
+    """run_unit plus the CPU seconds it used in its worker (independent of other users' load)."""
+    start = time.process_time()
+    out = run_unit(unit)
+    return time.process_time() - start, out
+
+
+def _timed_map(executor, units, cpu: list[float] | None = None) -> tuple[float, np.ndarray]:
     list(executor.map(run_unit, units[: min(4, len(units))]))  # warm up: workers, imports, cache
     start = time.perf_counter()
-    out = dict(executor.map(run_unit, units))
+    out = dict(executor.map(_cpu_timed_unit, units))
     elapsed = time.perf_counter() - start
-    return elapsed, np.concatenate([out[i]["costs"] for i in range(len(units))])
+    if cpu is not None:
+        cpu.append(sum(seconds for seconds, _ in out.values()))
+    return elapsed, np.concatenate([out[i][1]["costs"] for i in range(len(units))])
 
 
 def main() -> None:
@@ -73,12 +83,20 @@ def main() -> None:
 
     rates = {}
     for workers in (1, 2):
+        cpu: list[float] = []
         with make_executor("process", workers=workers) as ex:
-            elapsed, costs = _timed_map(ex, units)
+            elapsed, costs = _timed_map(ex, units, cpu)
         assert np.array_equal(costs.reshape(args.policies, args.envs), raw), "not bitwise equal"
         rates[workers] = n_rollouts / elapsed
         rows.append(
             (f"toy units, process pool, {workers} worker(s)", f"{rates[workers]:,.0f} rollouts/s")
+        )
+        rows.append(
+            (
+                f"  CPU per rollout in the workers ({workers})",
+                f"{1e6 * cpu[0] / n_rollouts:.1f} us (wall x workers: "
+                f"{1e6 * elapsed * workers / n_rollouts:.1f} us)",
+            )
         )
     rows.append(("scaling 2 workers / 1 worker", f"{rates[2] / rates[1]:.2f}x"))
 
@@ -139,6 +157,8 @@ def main() -> None:
     rows.append(("Dask LocalCluster start-up", f"{t_dask_start:.2f} s"))
 
     width = max(len(name) for name, _ in rows)
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "?"
+    print(f"machine: {os.cpu_count()} cores, load average {load} (shared: compare ratios)")
     print(
         f"workload: {args.policies} policies x {args.envs} envs, chunks of {args.chunk} "
         f"({len(units)} units, {n_rollouts:,} rollouts)"
