@@ -557,6 +557,61 @@ class SweepPoint:
         return dict(self.__dict__)
 
 
+def _comparisons(
+    sweep: list[SweepPoint],
+    baseline_by_n: dict[int, dict[str, Any]],
+    tables: CostTables,
+    n_main: int,
+    n_test: int,
+) -> dict[str, Any]:
+    """The certificate's ``comparisons``, in the layout the reports render.
+
+    ``data_splitting``: the baseline at the main N; ``sweep``: one row per (generator, N) cell
+    with the swept generator parameter's ``value`` (the paper's Fig. 3 / Table I);
+    ``baseline_by_n``: the baseline at every N; ``initial_policy`` and ``es``: training evidence.
+    """
+    varied = sorted(
+        {k for p in tables.generator_points for k, v in p.items()
+         if v != tables.generator_points[0][k]}
+    )  # fmt: skip
+    keys = sorted(tables.generator_points[0])
+    parameter = (
+        varied[0] if len(varied) == 1 else (keys[0] if not varied and len(keys) == 1 else None)
+    )
+    rows = []
+    for point in sweep:
+        row = point.to_dict()
+        row["value"] = point.generator[parameter] if parameter else None
+        row["held_out_cost"] = row.pop("test_cost")
+        row["baseline_held_out_cost"] = row.pop("baseline_test_cost")
+        rows.append(row)
+    baselines = []
+    for n, b in sorted(baseline_by_n.items()):
+        entry = {"n_envs": n, **{k: v for k, v in b.items() if k not in ("q", "test_cost")}}
+        baselines.append(entry | {"held_out_cost": b["test_cost"], "q": list(b["q"])})
+    main = next((b for b in baselines if b["n_envs"] == n_main), None)
+    return {
+        "data_splitting": main,
+        "baseline_by_n": baselines,
+        "sweep": {
+            "parameter": parameter,
+            "rows": rows,
+            "note": (
+                "every sweep cell is a separate certificate at level delta; picking the best "
+                "cell after seeing the results is not covered by any of them"
+            ),
+        },
+        "initial_policy": {
+            "held_out_cost": _mean(tables.initial_test_costs) if n_test else None,
+            "real_cost": _mean(tables.initial_real_costs[:n_main]),
+        },
+        "es": {
+            "final_losses": [x.tolist() for x in tables.es_final_losses],
+            "initial_losses": [x.tolist() for x in tables.es_initial_losses],
+        },
+    }
+
+
 @dataclass(frozen=True)
 class RunResult:
     """Everything a report of one pipeline run needs (numbers, not files)."""
@@ -717,25 +772,7 @@ def run_pipeline(
     costs_sha = store.write_npy("costs.npy", costs)
     test_sha = store.write_npy("costs_test.npy", test_costs)
     initial_test = _mean(tables.initial_test_costs) if n_test else None
-    comparisons = {
-        "baseline": [
-            {"n_envs": n, **{k: v for k, v in b.items() if k != "q"}, "q": list(b["q"])}
-            for n, b in sorted(baseline_by_n.items())
-        ],
-        "sweep": [p.to_dict() for p in sweep],
-        "sweep_note": (
-            "every sweep cell is a separate certificate at level delta; picking the best cell "
-            "after seeing the results is not covered by any of them"
-        ),
-        "initial_policy": {
-            "test_cost": initial_test,
-            "real_cost": _mean(tables.initial_real_costs[:n_main]),
-        },
-        "es": {
-            "final_losses": [x.tolist() for x in tables.es_final_losses],
-            "initial_losses": [x.tolist() for x in tables.es_initial_losses],
-        },
-    }
+    comparisons = _comparisons(sweep, baseline_by_n, tables, n_main, n_test)
     provenance = {
         "pipeline": "generative-model prior (Alg. 1 of the paper)",
         "config": config.to_dict(),
