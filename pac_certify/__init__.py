@@ -31,6 +31,13 @@ _LAZY = {
     "load_certificate": "certificate",
     "load_costs": "costs",
     "CostMatrix": "costs",
+    "run_pipeline": "pipeline",
+    "RunResult": "pipeline",
+    "resolve_config": "config",
+    "RunConfig": "config",
+    "train_es": "es",
+    "ESConfig": "es",
+    "ESResult": "es",
 }
 
 __all__ = ["InvalidInputError", "__version__", *_LAZY]
