@@ -303,12 +303,54 @@ def _validation(d: Mapping[str, Any]) -> dict[str, Any] | None:
     return out
 
 
-def _matching(mapping: Mapping[str, Any], words: tuple[str, ...]) -> list[tuple[str, str]]:
-    return [
-        (key, _scalar_text(value))
-        for key, value in mapping.items()
-        if any(w in key.lower() for w in words)
-    ]
+# leaves of nested provenance that are evidence: identities and times of artefacts, seeds
+_EVIDENCE_LEAVES = ("sha256", "hash", "created", "frozen", "seed", "generator")
+MAX_EVIDENCE = 12
+
+
+def _flatten(prefix: str, value: Any) -> list[tuple[str, Any]]:
+    """(dotted path, value) for every leaf of a nested mapping/list."""
+    if isinstance(value, Mapping):
+        return [p for k, v in value.items() for p in _flatten(f"{prefix}.{k}", v)]
+    if isinstance(value, list) and any(isinstance(v, (Mapping, list)) for v in value):
+        return [p for i, v in enumerate(value) for p in _flatten(f"{prefix}[{i}]", v)]
+    return [(prefix, value)]
+
+
+def _evidence(
+    mapping: Mapping[str, Any], include: tuple[str, ...], exclude: tuple[str, ...] = ()
+) -> list[tuple[str, str]]:
+    """Provenance entries whose key mentions ``include`` (and none of ``exclude``): scalars as
+    they are, structures reduced to their evidence leaves (hashes, times, seeds, generator)."""
+    out: list[tuple[str, str]] = []
+    for key, value in mapping.items():
+        low = key.lower()
+        if not any(w in low for w in include) or any(w in low for w in exclude):
+            continue
+        if not isinstance(value, (Mapping, list)):
+            out.append((key, _scalar_text(value)))
+            continue
+        for path, leaf in _flatten(key, value):
+            tail = path.rsplit(".", 1)[-1].lower()
+            if any(w in tail for w in _EVIDENCE_LEAVES):
+                out.append((path, _scalar_text(leaf)))
+    return out
+
+
+def _generator_config(prov: Mapping[str, Any]) -> list[tuple[str, str]]:
+    """The generative model's configuration from a recorded run config, if any."""
+    config = prov.get("config")
+    if not isinstance(config, Mapping):
+        return []
+    return [(f"config.{k}", _scalar_text(config[k])) for k in ("generator", "prior") if k in config]
+
+
+def _capped(items: list[tuple[str, str]]) -> list[tuple[str, str]]:
+    items = list(dict.fromkeys(items))
+    if len(items) <= MAX_EVIDENCE:
+        return items
+    rest = len(items) - MAX_EVIDENCE
+    return [*items[:MAX_EVIDENCE], ("…", f"{rest} more entries under Reproducibility")]
 
 
 def _input_evidence(entry: Any) -> str:
@@ -338,10 +380,12 @@ def _assumptions(d: Mapping[str, Any]) -> list[dict[str, Any]]:
         "text": f"The N = {n} real environments{held} were drawn independently from the same "
         "distribution D as the environments the policy will meet. Nothing is guaranteed for "
         "environments from another distribution.",
-        "evidence": [
-            ("costs", _input_evidence(inputs["costs"])),
-            *_matching(prov, ("real", "environment")),
-        ],
+        "evidence": _capped(
+            [
+                ("costs", _input_evidence(inputs["costs"])),
+                *_evidence(prov, ("real", "test_env", "environment"), exclude=("prior",)),
+            ]
+        ),
     }
     prior_evidence = []
     if "prior" in inputs:
@@ -351,7 +395,10 @@ def _assumptions(d: Mapping[str, Any]) -> list[dict[str, Any]]:
         for k, v in inputs.items()
         if k not in ("costs", "prior", "validation") and "prior" in k.lower()
     ]
-    prior_evidence += _matching(prov, ("prior", "generator", "config", "created", "frozen"))
+    # the generator's configuration first, then hashes and times of the prior artefacts
+    prior_evidence += _generator_config(prov)
+    prior_evidence += _evidence(prov, ("prior", "generator", "config_hash", "frozen"))
+    prior_evidence = _capped(prior_evidence)
     if d["sampled"] is not None:
         prior_text = (
             "The prior P0 and the posterior P were chosen before the real environments were "
@@ -496,7 +543,9 @@ def _sweep(d: Mapping[str, Any]) -> dict[str, Any] | None:
 
     rows = [
         {
-            "value": _scalar_text(row["value"]),
+            "value": _scalar_text(row.get("generator", "—"))
+            if row["value"] is None
+            else _scalar_text(row["value"]),
             "n_envs": num(row["n_envs"], f"{base}[{i}].n_envs"),
             "bound": cell(i, row, "bound", "up"),
             "held_out_cost": cell(i, row, "held_out_cost", "nearest"),
@@ -505,7 +554,45 @@ def _sweep(d: Mapping[str, Any]) -> dict[str, Any] | None:
         }
         for i, row in indexed
     ]
-    return {"parameter": info["parameter"], "rows": rows}
+    return {
+        "parameter": info["parameter"] or "generator setting",
+        "rows": rows,
+        "note": info.get("note"),
+    }
+
+
+def _baselines_by_n(d: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """The data-splitting baseline at every N (pipeline runs: ``comparisons.baseline_by_n``)."""
+    rows = []
+    for i, b in enumerate(d["comparisons"].get("baseline_by_n") or []):
+        p = f"comparisons.baseline_by_n[{i}]"
+
+        def cell(key: str, rounding: str = "nearest", b=b, p=p) -> Num | None:
+            return None if b.get(key) is None else num(b[key], f"{p}.{key}", rounding)
+
+        rows.append(
+            {
+                "n_envs": cell("n_envs_total") or cell("n_envs"),
+                "n_envs_prior": cell("n_envs_prior"),
+                "n_envs_bound": cell("n_envs_bound"),
+                "bound": cell("bound", "up"),
+                "emp_cost": cell("emp_cost"),
+                "held_out_cost": cell("held_out_cost"),
+            }
+        )
+    return rows
+
+
+def _initial_policy(d: Mapping[str, Any]) -> dict[str, Any] | None:
+    """The untrained initial policy's costs (pipeline runs: ``comparisons.initial_policy``)."""
+    init = d["comparisons"].get("initial_policy")
+    if not isinstance(init, Mapping) or not any(v is not None for v in init.values()):
+        return None
+    p = "comparisons.initial_policy"
+    return {
+        key: None if init.get(key) is None else num(init[key], f"{p}.{key}")
+        for key in ("held_out_cost", "real_cost")
+    }
 
 
 def _data_splitting(d: Mapping[str, Any]) -> dict[str, Any] | None:
@@ -528,6 +615,11 @@ def _data_splitting(d: Mapping[str, Any]) -> dict[str, Any] | None:
         if base.get("held_out_cost") is None
         else num(base["held_out_cost"], f"{p}.held_out_cost"),
         "bound_here": num(d["bound"], "bound", "up"),
+        "emp_cost_here": num(d["emp_cost"], "emp_cost"),
+        "kl_here": num(d["kl"], "kl"),
+        "held_out_here": num(d["validation"]["emp_cost"], "validation.emp_cost")
+        if d["validation"]
+        else None,
     }
 
 
@@ -547,6 +639,8 @@ def build_context(certificate: Certificate | Mapping[str, Any]) -> dict[str, Any
         ],
         "sweep": _sweep(d),
         "data_splitting": _data_splitting(d),
+        "baselines_by_n": _baselines_by_n(d),
+        "initial_policy": _initial_policy(d),
         "figures": [
             {"title": f["title"], "caption": f.get("caption", ""), "path": f["path"]}
             for f in d["comparisons"].get("figures", [])

@@ -169,7 +169,10 @@ def sweep(data: Mapping[str, Any]) -> str:
     """The paper's comparison figure: bound vs the generator parameter, one line per N,
     the data-splitting baseline dotted in the same colour."""
     info = data["comparisons"]["sweep"]
-    rows = list(info["rows"])
+    rows = [
+        dict(r, value=r["value"] if r["value"] is not None else _generator_text(r))
+        for r in info["rows"]
+    ]
     sizes = sorted({int(r["n_envs"]) for r in rows})
     colours = mpl.color_sequences["tab10"]
     with _style("pac-certify-sweep"):
@@ -194,10 +197,17 @@ def sweep(data: Mapping[str, Any]) -> str:
             _labels(ax, "x", range(len(values)), [_short(str(v)) for v in values])
         elif len(values) <= 12:
             _labels(ax, "x", values, [f"{v:g}" for v in values])
-        ax.set_xlabel(str(info["parameter"]), parse_math=False)
+        ax.set_xlabel(str(info["parameter"] or "generator setting"), parse_math=False)
         ax.set_ylabel("bound on the expected cost", parse_math=False)
         _legend(fig)
         return _svg(fig)
+
+
+def _generator_text(row: Mapping[str, Any]) -> str:
+    generator = row.get("generator")
+    if isinstance(generator, Mapping):
+        return ", ".join(f"{k}={v}" for k, v in generator.items()) or "default"
+    return "—"
 
 
 FUNCTIONS: dict[str, Callable[[Mapping[str, Any]], str]] = {

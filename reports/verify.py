@@ -34,6 +34,9 @@ __all__ = ["TOLERANCE", "Check", "VerificationReport", "verify_certificate"]
 
 TOLERANCE = 1e-9
 NOT_COMPARED = ("environment", "inputs")
+# input keys of held-out evidence: m×N_test costs of the policies (the CLI writes "validation",
+# the pipeline "validation_costs"), or outcomes of trials of the deployed posterior
+VALIDATION_INPUTS = ("validation", "validation_costs", "validation_trials")
 _PAC_BAYES_KINDS = ("kl", "quadratic", "mcallester")
 
 
@@ -611,11 +614,7 @@ def _input_checks(d: Mapping[str, Any], folder: Path) -> tuple[list[Check], dict
             )
             files[key] = target
     # a prior or held-out evidence that did not come from a file cannot be reproduced
-    if (
-        d["validation"]
-        and "validation" not in d["inputs"]
-        and "validation_trials" not in d["inputs"]
-    ):
+    if d["validation"] and not any(k in d["inputs"] for k in VALIDATION_INPUTS):
         checks.append(
             Check(
                 "input validation",
@@ -641,10 +640,17 @@ def _input_checks(d: Mapping[str, Any], folder: Path) -> tuple[list[Check], dict
 
 def _recompute(d: Mapping[str, Any], files: Mapping[str, Path]) -> tuple[Certificate, list[Check]]:
     from pac_certify.certification import certify, certify_sampled
-    from pac_certify.costs import load_costs, load_prior
+    from pac_certify.costs import as_cost_matrix, load_costs, load_prior
 
-    checks = []
+    checks: list[Check] = []
     matrix = load_costs(files["costs"])
+    if (
+        matrix.policy_names == tuple(str(i) for i in range(matrix.m))
+        and len(d["policy_names"]) == matrix.m
+    ):
+        # the file carries no names (.npy): the certificate's are labels, not numbers to check
+        matrix = as_cost_matrix(matrix, policy_names=d["policy_names"])
+        checks.append(Check("policy names", True, "taken from the certificate (none in the file)"))
     recorded = d["inputs"]["costs"]
     same = matrix.sha256 == recorded.get("content_sha256", matrix.sha256)
     checks.append(
@@ -665,7 +671,8 @@ def _recompute(d: Mapping[str, Any], files: Mapping[str, Path]) -> tuple[Certifi
             )
         )
     settings = dict(d["settings"])
-    held = load_costs(files["validation"]).costs if "validation" in files else None
+    held_key = next((k for k in ("validation", "validation_costs") if k in files), None)
+    held = None if held_key is None else load_costs(files[held_key]).costs
     trials = load_costs(files["validation_trials"]).costs if "validation_trials" in files else None
     common = {
         "comparisons": d["comparisons"],
