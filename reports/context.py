@@ -470,6 +470,11 @@ def _diagnostics(d: Mapping[str, Any]) -> dict[str, Any]:
         warnings.append("the bound is vacuous (B ≥ 1): it guarantees nothing")
     if d["validation"] and not d["validation"]["consistent"]:
         warnings.append("the held-out evidence is inconsistent with the bound (see Validation)")
+    if d["provenance"].get("prior_frozen_before_real_envs") is False:
+        warnings.append(
+            "the provenance records that the prior was frozen AFTER the real environments were "
+            "sampled: assumption 2 is not supported and the guarantee may not hold"
+        )
     return {"rows": rows, "warnings": warnings}
 
 
