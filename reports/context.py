@@ -46,8 +46,9 @@ PLOTS: dict[str, tuple[str, str]] = {
     ),
     "sweep": (
         "Bound vs generator parameter",
-        "Bound for each generator setting, one line per N; the data-splitting baseline "
-        "(Veer et al. 2020) dotted in the same colour.",
+        "Bound for each generator setting, one line per N (or against N when one setting was "
+        "run); the data-splitting baseline (Veer et al. 2020) dotted in the same colour. Each "
+        "point is its own certificate at level δ.",
     ),
 }
 

@@ -174,6 +174,8 @@ def sweep(data: Mapping[str, Any]) -> str:
         for r in info["rows"]
     ]
     sizes = sorted({int(r["n_envs"]) for r in rows})
+    if len({r["value"] for r in rows}) == 1:
+        return _sweep_over_n(rows, str(info["parameter"] or "generator"))
     colours = mpl.color_sequences["tab10"]
     with _style("pac-certify-sweep"):
         fig = Figure(figsize=(7.0, 3.6), layout="constrained")
@@ -199,6 +201,33 @@ def sweep(data: Mapping[str, Any]) -> str:
             _labels(ax, "x", values, [f"{v:g}" for v in values])
         ax.set_xlabel(str(info["parameter"] or "generator setting"), parse_math=False)
         ax.set_ylabel("bound on the expected cost", parse_math=False)
+        _legend(fig)
+        return _svg(fig)
+
+
+def _sweep_over_n(rows: list[dict[str, Any]], parameter: str) -> str:
+    """One generator setting only: the bound against N, ours solid, the baseline dotted."""
+    rows = sorted(rows, key=lambda r: int(r["n_envs"]))
+    n = [int(r["n_envs"]) for r in rows]
+    with _style("pac-certify-sweep"):
+        fig = Figure(figsize=(7.0, 3.2), layout="constrained")
+        ax = fig.add_subplot()
+        ax.plot(n, [np.nan if r["bound"] is None else r["bound"] for r in rows], "o-",
+                color=_RED, ms=4, label="bound (generative-model prior)")  # fmt: skip
+        base = [r.get("baseline_bound") for r in rows]
+        if any(b is not None for b in base):
+            ax.plot(n, [np.nan if b is None else b for b in base], "o:", color=_RED, ms=3,
+                    mfc="white", label="bound (data-splitting baseline)")  # fmt: skip
+        held = [r.get("held_out_cost") for r in rows]
+        if any(h is not None for h in held):
+            ax.plot(n, [np.nan if h is None else h for h in held], "s--", color=_GREEN, ms=3,
+                    lw=1, label="held-out cost")  # fmt: skip
+        ax.set_xscale("log")
+        ax.xaxis.set_minor_locator(NullLocator())
+        _labels(ax, "x", n, [str(v) for v in n])
+        ax.set_xlabel(f"number of real environments N ({parameter} = {rows[0]['value']})",
+                      parse_math=False)  # fmt: skip
+        ax.set_ylabel("cost", parse_math=False)
         _legend(fig)
         return _svg(fig)
 

@@ -387,6 +387,21 @@ def test_sweep_figure_and_table():
     assert "data splitting" in text
 
 
+def test_a_sweep_with_one_generator_setting_is_drawn_against_n():
+    comparisons = rc.comparisons()
+    rows = [r for r in comparisons["sweep"]["rows"] if r["value"] == 10]
+    single = {"sweep": {"parameter": "n_obstacles", "rows": rows}}
+    from pac_certify import certify
+
+    certificate = certify(rc.costs(), comparisons=single, created=rc.CREATED)
+    text = render_string(certificate, "html")
+    page = Page(text)
+    labels = [a["aria-label"] for t, a in page.tags if t == "svg" and a.get("class") == "plot"]
+    assert labels[-1] == "Bound vs generator parameter"
+    assert text == render_string(certificate, "html")
+    assert len(_table(render_string(certificate, "md"), "| n\\_obstacles |")) == len(rows) == 2
+
+
 def _matplotlib_svg() -> str:
     from matplotlib.figure import Figure
 

@@ -40,7 +40,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--validation", help="held-out cost matrix (same policies, fresh environments)"
     )
-    parser.add_argument("--out", help="folder to write certificate.json (and reports) into")
+    parser.add_argument(
+        "--out",
+        "--report",
+        dest="out",
+        help="folder to write certificate.json, .html and .md into (inputs are referenced by "
+        "paths relative to it, so `pac-certify verify` works on the folder as shipped)",
+    )
     parser.add_argument("--created", help="timestamp to record (default: now, UTC)")
     parser.add_argument("--json", action="store_true", help="print the certificate as JSON")
     parser.set_defaults(handler=run)
