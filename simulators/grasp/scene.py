@@ -1,0 +1,340 @@
+"""The PyBullet scene: one DIRECT client per process with the Panda, a table and one object.
+
+The client, the Panda (``franka_panda/panda.urdf`` from ``pybullet_data``) and the table are
+created once and reused; a rollout only swaps the object body and resets every joint, so nothing
+is reconnected or reloaded. Everything that carries state between rollouts is reset explicitly:
+joint positions, velocities and motor targets, the finger joints, and the object body (removed,
+so its contact manifolds go with it). PyBullet reuses the freed body id, the overlapping pairs are
+sorted (``deterministicOverlappingPairs``) and inverse kinematics always starts from the same
+joint state, so a rollout's outcome does not depend on what the process simulated before.
+
+Physics runs at 240 Hz with gravity. Bullet multiplies the two bodies' friction coefficients, so
+the finger (1.0, from the URDF) on an object (``OBJECT_FRICTION``) gives μ = 0.8, and an object on
+the table (``TABLE_FRICTION``) μ = 0.4.
+
+The arm is made invisible to the camera (alpha 0): TinyRenderer then skips its ~100k triangles and
+a 128×128 depth image of table + object costs ~3 ms instead of ~20 ms; the object and the table are
+the only things the camera sees, as if the image were taken before the arm entered the view.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import shutil
+import tempfile
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as pb
+import pybullet_data
+from scipy.spatial import ConvexHull
+
+from .camera import DepthCamera
+from .shapes import ObjectGeometry
+
+__all__ = ["EpisodeTiming", "Grasp", "GraspOutcome", "GraspScene"]
+
+TIME_STEP = 1.0 / 240.0
+GRAVITY = 9.81
+OBJECT_FRICTION = 0.8
+TABLE_FRICTION = 0.5
+ARM_JOINTS = (0, 1, 2, 3, 4, 5, 6)
+FINGER_JOINTS = (9, 10)
+GRASP_LINK = 11  # panda_grasptarget: 10.5 cm below the hand, between the finger pads
+ARM_FORCES = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
+#: joint configuration the arm is reset to before every rollout (and the IK seed); the hand is
+#: then ~40 cm above the table, well outside the camera's view of the workspace
+PARK_POSE = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)
+FINGER_OPEN = 0.04
+FINGER_TIP_BELOW_TARGET = 0.0068  # fingertips are this far below the grasp-target link
+TABLE_HALF_EXTENTS = (0.45, 0.45, 0.025)
+TABLE_CENTER = (0.45, 0.0, -0.025)  # table top at z = 0; the Panda's base stands on it at (0,0)
+SHAPE_CACHE_SIZE = 256
+
+
+@dataclass(frozen=True)
+class Grasp:
+    """A top-down grasp: where the point between the finger pads goes, and the closing direction.
+
+    ``height`` is the height of the grasp target (between the finger pads, 6.8 mm above the
+    fingertips) above the table; ``yaw`` is the angle of the fingers' closing direction in the
+    table plane (the gripper is symmetric, so yaw and yaw + π are the same grasp).
+    """
+
+    x: float
+    y: float
+    height: float
+    yaw: float
+
+
+@dataclass(frozen=True)
+class EpisodeTiming:
+    """How many simulation steps each phase of the episode takes (at 240 Hz)."""
+
+    descend: int = 24
+    close: int = 18
+    lift: int = 30
+    hold: int = 6
+    lift_height: float = 0.10  # the paper lifts by 10 cm
+    grip_force: float = 40.0  # N per finger
+    clearance: float = 0.01  # the descent starts this far above the object's top
+
+    @property
+    def steps(self) -> int:
+        return self.descend + self.close + self.lift + self.hold
+
+
+@dataclass(frozen=True)
+class GraspOutcome:
+    """Result of one grasp: success, the object's final lowest point, steps simulated."""
+
+    success: bool
+    object_bottom: float  # lowest point of the object's bounding box at the end, m above table
+    touching: bool  # the object touches the gripper at the end
+    steps: int
+
+
+class GraspScene:
+    """A PyBullet DIRECT client holding the Panda, the table and (at most) one object."""
+
+    def __init__(self, camera: DepthCamera | None = None, *, timing: EpisodeTiming | None = None):
+        self.camera = camera or DepthCamera()
+        self.timing = timing or EpisodeTiming()
+        self._client = pb.connect(pb.DIRECT)
+        self._tmp = tempfile.mkdtemp(prefix="pac-certify-grasp-")
+        self._shapes: OrderedDict[str, tuple[int, int]] = OrderedDict()
+        self._object: int | None = None
+        self._object_key: str | None = None
+        c = self._kw
+        pb.resetSimulation(**c)
+        pb.setPhysicsEngineParameter(
+            fixedTimeStep=TIME_STEP, deterministicOverlappingPairs=1, numSolverIterations=50, **c
+        )
+        pb.setGravity(0.0, 0.0, -GRAVITY, **c)
+        self.arm = pb.loadURDF(
+            os.path.join(pybullet_data.getDataPath(), "franka_panda", "panda.urdf"),
+            [0.0, 0.0, 0.0],
+            useFixedBase=True,
+            **c,
+        )
+        for link in range(-1, pb.getNumJoints(self.arm, **c)):
+            pb.changeVisualShape(self.arm, link, rgbaColor=[1.0, 1.0, 1.0, 0.0], **c)
+        info = [pb.getJointInfo(self.arm, j, **c) for j in ARM_JOINTS]
+        self._lower = [i[8] for i in info]
+        self._upper = [i[9] for i in info]
+        table_col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=TABLE_HALF_EXTENTS, **c)
+        table_vis = pb.createVisualShape(
+            pb.GEOM_BOX, halfExtents=TABLE_HALF_EXTENTS, rgbaColor=[0.6, 0.5, 0.4, 1.0], **c
+        )
+        self.table = pb.createMultiBody(0.0, table_col, table_vis, TABLE_CENTER, **c)
+        pb.changeDynamics(self.table, -1, lateralFriction=TABLE_FRICTION, **c)
+        self.reset_arm()
+
+    # ------------------------------------------------------------------ plumbing
+
+    @property
+    def _kw(self) -> dict[str, int]:
+        return {"physicsClientId": self._client}
+
+    @property
+    def client(self) -> int:
+        return self._client
+
+    def close(self) -> None:
+        """Disconnect the client and delete the temporary collision files; safe to call twice."""
+        if self._client is not None:
+            try:
+                pb.disconnect(physicsClientId=self._client)
+            except pb.error:
+                pass
+            self._client = None
+        if self._tmp is not None:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            self._tmp = None
+
+    def __del__(self) -> None:  # best effort; GraspTask.close() is the documented way
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    # ------------------------------------------------------------------ object
+
+    def _shape_ids(self, key: str, geometry: ObjectGeometry) -> tuple[int, int]:
+        """Collision + visual shape ids of an object, built once per process (LRU-cached)."""
+        if key in self._shapes:
+            self._shapes.move_to_end(key)
+            return self._shapes[key]
+        c = self._kw
+        lines, offset = [], 1
+        for k, points in enumerate(geometry.convex_parts):
+            lines.append(f"o part{k}")
+            # PyBullet takes the convex hull of each OBJ object, but only of the vertices its
+            # faces use: write the hull's triangles (qhull, via scipy)
+            hull = ConvexHull(points)
+            lines += [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in points]
+            lines += [f"f {a + offset} {b + offset} {d + offset}" for a, b, d in hull.simplices]
+            offset += len(points)
+        text = "\n".join(lines) + "\n"
+        name = hashlib.sha256(text.encode()).hexdigest()[:32]
+        path = os.path.join(self._tmp, f"{name}.obj")
+        with open(path, "w", encoding="ascii") as fh:
+            fh.write(text)
+        col = pb.createCollisionShape(pb.GEOM_MESH, fileName=path, **c)
+        vis = pb.createVisualShape(
+            pb.GEOM_MESH,
+            vertices=geometry.vertices.tolist(),
+            indices=geometry.faces.reshape(-1).tolist(),
+            rgbaColor=[0.85, 0.85, 0.9, 1.0],
+            **c,
+        )
+        if col < 0 or vis < 0:
+            raise RuntimeError(f"PyBullet could not build the shapes of {geometry.name}")
+        self._shapes[key] = (col, vis)
+        # PyBullet refuses to free a shape it considers in use, so the cache only stops growing
+        # past SHAPE_CACHE_SIZE entries' worth of bookkeeping, never frees (shapes are small)
+        while len(self._shapes) > SHAPE_CACHE_SIZE:
+            self._shapes.popitem(last=False)
+        return col, vis
+
+    def place_object(self, key: str, geometry: ObjectGeometry, x: float, y: float, yaw: float):
+        """Remove the previous object and put ``geometry`` upright at (x, y) with ``yaw``."""
+        c = self._kw
+        self.remove_object()
+        col, vis = self._shape_ids(key, geometry)
+        self._object = pb.createMultiBody(
+            baseMass=geometry.mass,
+            baseCollisionShapeIndex=col,
+            baseVisualShapeIndex=vis,
+            basePosition=[x, y, 0.0],
+            baseOrientation=pb.getQuaternionFromEuler([0.0, 0.0, yaw]),
+            baseInertialFramePosition=list(geometry.center_of_mass),
+            **c,
+        )
+        pb.changeDynamics(
+            self._object,
+            -1,
+            lateralFriction=OBJECT_FRICTION,
+            localInertiaDiagonal=list(geometry.inertia_diagonal),
+            **c,
+        )
+        self._object_key = key
+        self._object_top = geometry.top_height
+        return self._object
+
+    def remove_object(self) -> None:
+        if self._object is not None:
+            pb.removeBody(self._object, **self._kw)
+            self._object = None
+            self._object_key = None
+
+    # ------------------------------------------------------------------ arm
+
+    def reset_arm(self, joints=PARK_POSE, fingers: float = FINGER_OPEN) -> None:
+        """Teleport the arm to ``joints`` at rest and hold it there (motor targets reset too)."""
+        c = self._kw
+        for j, q in zip(ARM_JOINTS, joints):
+            pb.resetJointState(self.arm, j, float(q), targetVelocity=0.0, **c)
+        for j in FINGER_JOINTS:
+            pb.resetJointState(self.arm, j, fingers, targetVelocity=0.0, **c)
+        self._command(np.asarray(joints, dtype=np.float64), fingers, 100.0)
+
+    def _command(self, joints: np.ndarray, fingers: float, finger_force: float) -> None:
+        c = self._kw
+        pb.setJointMotorControlArray(
+            self.arm,
+            ARM_JOINTS,
+            pb.POSITION_CONTROL,
+            targetPositions=joints.tolist(),
+            targetVelocities=[0.0] * 7,
+            forces=ARM_FORCES,
+            **c,
+        )
+        pb.setJointMotorControlArray(
+            self.arm,
+            FINGER_JOINTS,
+            pb.POSITION_CONTROL,
+            targetPositions=[fingers, fingers],
+            forces=[finger_force, finger_force],
+            **c,
+        )
+
+    def inverse_kinematics(self, x: float, y: float, z: float, yaw: float) -> np.ndarray:
+        """Joint angles putting the grasp target at (x, y, z), pointing down, closing along yaw.
+
+        Always solved from ``PARK_POSE`` (the arm is reset first), so it is deterministic.
+        """
+        c = self._kw
+        for j, q in zip(ARM_JOINTS, PARK_POSE):
+            pb.resetJointState(self.arm, j, q, targetVelocity=0.0, **c)
+        # the fingers close along the hand's y axis; with the hand pointing down (roll π) the
+        # closing direction is at angle (hand yaw - π/2), so the hand yaw is yaw + π/2
+        orientation = pb.getQuaternionFromEuler([math.pi, 0.0, yaw + math.pi / 2.0])
+        ranges = [u - lo for lo, u in zip(self._lower, self._upper)]
+        q = pb.calculateInverseKinematics(
+            self.arm,
+            GRASP_LINK,
+            [x, y, z],
+            orientation,
+            lowerLimits=self._lower,
+            upperLimits=self._upper,
+            jointRanges=ranges,
+            restPoses=list(PARK_POSE),
+            maxNumIterations=200,
+            residualThreshold=1e-7,
+            **c,
+        )
+        return np.asarray(q[:7], dtype=np.float64)
+
+    # ------------------------------------------------------------------ sensing and acting
+
+    def render_depth(self) -> np.ndarray:
+        """Metric depth image of the table and the object (the arm is invisible to the camera)."""
+        return self.camera.render(pb, self._client)
+
+    def execute(self, grasp: Grasp) -> GraspOutcome:
+        """Run the episode: above the grasp, descend, close, lift, hold; judge the lift.
+
+        The arm is teleported (joint reset) to the grasp pose raised to ``clearance`` above the
+        object's top: free-space motion above the object cannot change the outcome, so it is not
+        simulated. Success: at the end the object's lowest point is more than half the lift
+        height above the table and the object touches the gripper.
+        """
+        if self._object is None:
+            raise RuntimeError("place_object() first")
+        c, t = self._kw, self.timing
+        yaw = float(grasp.yaw)
+        start = max(grasp.height, self._object_top + t.clearance + FINGER_TIP_BELOW_TARGET)
+        q_start = self.inverse_kinematics(grasp.x, grasp.y, start, yaw)
+        q_grasp = self.inverse_kinematics(grasp.x, grasp.y, grasp.height, yaw)
+        q_lift = self.inverse_kinematics(grasp.x, grasp.y, grasp.height + t.lift_height, yaw)
+        self.reset_arm(q_start, FINGER_OPEN)
+        steps = 0
+        for i in range(t.descend):
+            s = (i + 1) / t.descend
+            self._command(q_start + s * (q_grasp - q_start), FINGER_OPEN, 100.0)
+            pb.stepSimulation(**c)
+            steps += 1
+        self._command(q_grasp, 0.0, t.grip_force)
+        for _ in range(t.close):
+            pb.stepSimulation(**c)
+            steps += 1
+        for i in range(t.lift):
+            s = (i + 1) / t.lift
+            self._command(q_grasp + s * (q_lift - q_grasp), 0.0, t.grip_force)
+            pb.stepSimulation(**c)
+            steps += 1
+        for _ in range(t.hold):
+            pb.stepSimulation(**c)
+            steps += 1
+        bottom = float(pb.getAABB(self._object, -1, **c)[0][2])
+        touching = len(pb.getContactPoints(self.arm, self._object, **c)) > 0
+        success = touching and bottom > 0.5 * t.lift_height
+        return GraspOutcome(success=success, object_bottom=bottom, touching=touching, steps=steps)
+
+    def object_pose(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        pos, orn = pb.getBasePositionAndOrientation(self._object, **self._kw)
+        return tuple(pos), tuple(orn)
