@@ -42,7 +42,14 @@ __all__ = [
 ]
 
 # Built-in tasks: (name, lazy entry point, pip extra with its optional dependencies, description)
-_BUILTIN_TASKS: tuple[tuple[str, str, str | None, str], ...] = ()
+_BUILTIN_TASKS: tuple[tuple[str, str, str | None, str], ...] = (
+    (
+        "grasp",
+        "simulators.grasp:GraspTask",
+        "sim",
+        "Franka Panda mug grasping from an overhead depth image (paper §V-B)",
+    ),
+)
 
 for _name, _entry, _extra, _description in _BUILTIN_TASKS:
     _register(TaskInfo(_name, _entry, _extra, _description, "builtin"))

@@ -33,7 +33,7 @@ import pybullet_data
 from scipy.spatial import ConvexHull
 
 from .camera import DepthCamera
-from .shapes import ObjectGeometry
+from .shapes import FINGER_TIP_BELOW_TARGET, ObjectGeometry
 
 __all__ = ["EpisodeTiming", "Grasp", "GraspOutcome", "GraspScene"]
 
@@ -49,7 +49,6 @@ ARM_FORCES = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
 #: then ~40 cm above the table, well outside the camera's view of the workspace
 PARK_POSE = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)
 FINGER_OPEN = 0.04
-FINGER_TIP_BELOW_TARGET = 0.0068  # fingertips are this far below the grasp-target link
 TABLE_HALF_EXTENTS = (0.45, 0.45, 0.025)
 TABLE_CENTER = (0.45, 0.0, -0.025)  # table top at z = 0; the Panda's base stands on it at (0,0)
 SHAPE_CACHE_SIZE = 256
@@ -59,7 +58,7 @@ SHAPE_CACHE_SIZE = 256
 class Grasp:
     """A top-down grasp: where the point between the finger pads goes, and the closing direction.
 
-    ``height`` is the height of the grasp target (between the finger pads, 6.8 mm above the
+    ``height`` is the height of the grasp target (between the finger pads, 7.2 mm above the
     fingertips) above the table; ``yaw`` is the angle of the fingers' closing direction in the
     table plane (the gripper is symmetric, so yaw and yaw + π are the same grasp).
     """
@@ -74,17 +73,18 @@ class Grasp:
 class EpisodeTiming:
     """How many simulation steps each phase of the episode takes (at 240 Hz)."""
 
-    descend: int = 24
+    descend_speed: float = 0.25  # m/s; the descent takes ceil(distance / speed / dt) steps
     close: int = 18
     lift: int = 30
     hold: int = 6
     lift_height: float = 0.10  # the paper lifts by 10 cm
     grip_force: float = 40.0  # N per finger
     clearance: float = 0.01  # the descent starts this far above the object's top
+    min_clearance: float = 0.02  # success needs the object's lowest point this high at the end
+    slip_speed: float = float("inf")  # and the object sinking in the fingers slower than this
 
-    @property
-    def steps(self) -> int:
-        return self.descend + self.close + self.lift + self.hold
+    def descend_steps(self, distance: float) -> int:
+        return max(1, math.ceil(distance / (self.descend_speed * TIME_STEP) - 1e-9))
 
 
 @dataclass(frozen=True)
@@ -94,6 +94,7 @@ class GraspOutcome:
     success: bool
     object_bottom: float  # lowest point of the object's bounding box at the end, m above table
     touching: bool  # the object touches the gripper at the end
+    slip_speed: float  # how fast the object sinks relative to the grasp target at the end, m/s
     steps: int
 
 
@@ -313,8 +314,9 @@ class GraspScene:
         q_lift = self.inverse_kinematics(grasp.x, grasp.y, grasp.height + t.lift_height, yaw)
         self.reset_arm(q_start, FINGER_OPEN)
         steps = 0
-        for i in range(t.descend):
-            s = (i + 1) / t.descend
+        n_descend = t.descend_steps(start - grasp.height)
+        for i in range(n_descend):
+            s = (i + 1) / n_descend
             self._command(q_start + s * (q_grasp - q_start), FINGER_OPEN, 100.0)
             pb.stepSimulation(**c)
             steps += 1
@@ -332,8 +334,18 @@ class GraspScene:
             steps += 1
         bottom = float(pb.getAABB(self._object, -1, **c)[0][2])
         touching = len(pb.getContactPoints(self.arm, self._object, **c)) > 0
-        success = touching and bottom > 0.5 * t.lift_height
-        return GraspOutcome(success=success, object_bottom=bottom, touching=touching, steps=steps)
+        on_table = len(pb.getContactPoints(self.table, self._object, **c)) > 0
+        v_obj = np.asarray(pb.getBaseVelocity(self._object, **c)[0])
+        v_hand = np.asarray(pb.getLinkState(self.arm, GRASP_LINK, computeLinkVelocity=1, **c)[6])
+        slipping = float(v_hand[2] - v_obj[2]) > t.slip_speed
+        success = touching and not on_table and bottom > t.min_clearance and not slipping
+        return GraspOutcome(
+            success=success,
+            object_bottom=bottom,
+            touching=touching,
+            slip_speed=float(v_hand[2] - v_obj[2]),
+            steps=steps,
+        )
 
     def object_pose(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         pos, orn = pb.getBasePositionAndOrientation(self._object, **self._kw)

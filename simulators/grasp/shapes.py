@@ -32,6 +32,7 @@ from pac_certify.errors import InvalidInputError
 __all__ = [
     "CYLINDER_SECTORS",
     "DENSITY",
+    "FINGER_TIP_BELOW_TARGET",
     "GRIPPER_OPENING",
     "HANDLE_SEGMENTS",
     "MUG_SECTORS",
@@ -51,6 +52,9 @@ MUG_SET = "procedural-v1"
 MUG_SET_SEED = 20_210_507
 #: total opening of the Panda gripper (two fingers of 4 cm travel), m
 GRIPPER_OPENING = 0.08
+#: the Panda's fingertips are this far below its ``panda_grasptarget`` link (URDF: finger joints
+#: 58.4 mm below the hand, finger mesh 53.8 mm long; grasp target 105 mm below the hand)
+FINGER_TIP_BELOW_TARGET = 0.0584 + 0.053849 - 0.105
 #: density of every object, kg/m³ (a light plastic; both sets use the same)
 DENSITY = 1000.0
 CYLINDER_SECTORS = 12
@@ -174,9 +178,7 @@ def hollow_cylinder(inner_radius: float, outer_radius: float, height: float) -> 
         a0, a1 = (2.0 * math.pi * k / CYLINDER_SECTORS, 2.0 * math.pi * (k + 1) / CYLINDER_SECTORS)
         am = 0.5 * (a0 + a1)
         ring = [(r_in, a0), (r_in, a1), (r_out, a0), (r_out, am), (r_out, a1)]
-        parts.append(
-            [(r * math.cos(a), r * math.sin(a), z) for z in (0.0, h) for r, a in ring]
-        )
+        parts.append([(r * math.cos(a), r * math.sin(a), z) for z in (0.0, h) for r, a in ring])
     info = {"kind": "cylinder", "inner_radius": r_in, "outer_radius": r_out, "height": h}
     return _geometry("cylinder", vertices, mesh.faces, parts, info)
 

@@ -1,0 +1,278 @@
+"""``GraspTask``: the paper's mug-grasping example (§V-B) as a ``simulators.Task`` named "grasp".
+
+Environments (JSON specs)::
+
+    {"object": {"kind": "cylinder", "inner_radius": r_i, "outer_radius": r_o, "height": h},
+     "pose": {"x": x, "y": y, "yaw": yaw}}
+    {"object": {"kind": "mug", "set": "procedural-v1", "index": i}, "pose": {...}}
+    {"object": {"kind": "mesh", "file": "relative/path.obj", "sha256": "..."}, "pose": {...}}
+
+with x ~ U[0.45, 0.55] m, y ~ U[-0.05, 0.05] m, yaw ~ U[-π, π] (upright objects).
+
+- ``sample_real`` (the real distribution D): a mug drawn uniformly from the ``n_mugs`` procedural
+  mugs (mug i is built from seed i, so D is uniform over that finite set, times the pose; make
+  ``n_mugs`` large for a set with practically no repeats), or, with ``real="meshes"``, a file
+  drawn uniformly from ``mesh_folder``.
+- ``sample_generated`` (D_gen): a hollow cylinder with the paper's size rules
+  (``shapes.sample_cylinder_dims``), parameters in ``generator_defaults``.
+
+Policy: θ = z ∈ R¹⁰, the latent input of the fixed network in ``policy`` (its docstring explains
+the design and how a Gaussian over z becomes a prior policy). Episode and cost: see ``scene``; the
+cost is 0 if the object is lifted and held clear of the table at the end, else 1.
+
+Each task object owns (lazily) one PyBullet DIRECT client, reused for every rollout; object
+geometries and the perception output of each environment (the rendered depth image does not depend
+on θ) are cached per process, which changes no result: a rollout is a pure function of (θ, spec).
+The task pickles without its client, so process pools can ship it to workers.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections import OrderedDict
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import numpy as np
+
+from pac_certify.errors import InvalidInputError
+
+from ..base import EnvSpec, Task
+from . import shapes
+from .camera import DepthCamera
+from .meshes import MeshLibrary
+from .policy import LATENT_DIM, GraspCommand, ObjectFeatures, decode_grasp, extract_features
+
+__all__ = ["POSE_RANGES", "EpisodeRecord", "GraspTask"]
+
+#: the paper's placement distribution: x, y in metres, yaw in radians
+POSE_RANGES = {"x": (0.45, 0.55), "y": (-0.05, 0.05), "yaw": (-math.pi, math.pi)}
+_GEOMETRY_CACHE = 512
+_FEATURE_CACHE = 4096
+
+
+class EpisodeRecord:
+    """Everything one rollout saw and did (for plots and debugging)."""
+
+    def __init__(self, image, features, command, outcome):
+        self.image: np.ndarray = image  # normalised depth image, or None if it came from cache
+        self.features: ObjectFeatures = features
+        self.command: GraspCommand = command
+        self.outcome = outcome
+
+    @property
+    def cost(self) -> float:
+        return 0.0 if self.outcome.success else 1.0
+
+
+def _canonical(obj: Any) -> str:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def _number(d: Mapping[str, Any], key: str, where: str) -> float:
+    value = d.get(key) if isinstance(d, Mapping) else None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise InvalidInputError(f"env {where}.{key} must be a finite number, got {value!r}")
+    return float(value)
+
+
+class GraspTask(Task):
+    """Franka Panda grasping an object seen by an overhead depth camera (paper §V-B)."""
+
+    name: ClassVar[str] = "grasp"
+    generator_defaults: ClassVar[Mapping[str, Any]] = {
+        "max_inner_radius": 0.0175,  # m; the widest cylinder is then 7 cm across
+        "min_inner_radius": 0.01,
+        "min_wall": 0.003,
+    }
+
+    def __init__(
+        self,
+        real: str = "mugs",
+        n_mugs: int = 500,
+        mesh_folder: str | None = None,
+        mesh_units: str = "m",
+        mesh_scale: float = 1.0,
+        mesh_up_axis: str = "z",
+        cache_dir: str | None = None,
+    ):
+        if real not in ("mugs", "meshes"):
+            raise InvalidInputError(f"real must be 'mugs' or 'meshes', got {real!r}")
+        if isinstance(n_mugs, bool) or not isinstance(n_mugs, int) or n_mugs < 1:
+            raise InvalidInputError(f"n_mugs must be an integer >= 1, got {n_mugs!r}")
+        if real == "meshes" and mesh_folder is None:
+            raise InvalidInputError("real='meshes' needs mesh_folder (a folder of OBJ/STL files)")
+        self.real, self.n_mugs = real, n_mugs
+        self.mesh_folder, self.mesh_units = mesh_folder, mesh_units
+        self.mesh_scale, self.mesh_up_axis, self.cache_dir = mesh_scale, mesh_up_axis, cache_dir
+        self._meshes = (
+            MeshLibrary(
+                mesh_folder,
+                units=mesh_units,
+                scale=mesh_scale,
+                up_axis=mesh_up_axis,
+                cache_dir=cache_dir,
+            )
+            if mesh_folder is not None
+            else None
+        )
+        self.camera = DepthCamera()
+        self._scene = None
+        self._geometries: OrderedDict[str, shapes.ObjectGeometry] = OrderedDict()
+        self._features: OrderedDict[str, ObjectFeatures] = OrderedDict()
+        self.profile = {"setup": 0.0, "camera": 0.0, "policy": 0.0, "physics": 0.0, "n": 0}
+
+    # ------------------------------------------------------------------ protocol
+
+    @property
+    def policy_dim(self) -> int:
+        return LATENT_DIM
+
+    def initial_params(self) -> np.ndarray:
+        """z = 0: the decoder's untrained mean proposal (see ``policy``)."""
+        return np.zeros(LATENT_DIM, dtype=np.float64)
+
+    def config(self) -> dict[str, Any]:
+        return {
+            "real": self.real,
+            "n_mugs": self.n_mugs,
+            "mesh_folder": self.mesh_folder,
+            "mesh_units": self.mesh_units,
+            "mesh_scale": self.mesh_scale,
+            "mesh_up_axis": self.mesh_up_axis,
+            "cache_dir": self.cache_dir,
+        }
+
+    @staticmethod
+    def _pose(rng: np.random.Generator) -> dict[str, float]:
+        return {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in POSE_RANGES.items()}
+
+    def sample_real(self, rng: np.random.Generator) -> EnvSpec:
+        """A real environment E ~ D: a mug of the procedural set (or a user mesh) and a pose."""
+        if self.real == "meshes":
+            obj: dict[str, Any] = self._meshes.spec(int(rng.integers(len(self._meshes.files))))
+        else:
+            obj = {"kind": "mug", "set": shapes.MUG_SET, "index": int(rng.integers(self.n_mugs))}
+        return {"object": obj, "pose": self._pose(rng)}
+
+    def sample_generated(self, rng: np.random.Generator, **generator_params: Any) -> EnvSpec:
+        """A synthetic environment from D_gen: a hollow cylinder (paper's size rules) and a pose."""
+        unknown = sorted(set(generator_params) - set(self.generator_defaults))
+        if unknown:
+            raise InvalidInputError(
+                f"unknown generator parameter {unknown[0]!r} for task 'grasp'; "
+                f"known: {', '.join(self.generator_defaults)}"
+            )
+        params = {**self.generator_defaults, **generator_params}
+        dims = shapes.sample_cylinder_dims(rng, **params)
+        return {"object": {"kind": "cylinder", **dims}, "pose": self._pose(rng)}
+
+    def rollout(self, params: np.ndarray, env: EnvSpec) -> float:
+        """C(π_z; E) ∈ {0, 1}: 0 if the object is lifted and held clear of the table."""
+        return self.run_episode(params, env).cost
+
+    def presets(self) -> Mapping[str, Mapping[str, Any]]:
+        from .presets import PRESETS
+
+        return PRESETS
+
+    def close(self) -> None:
+        if self._scene is not None:
+            self._scene.close()
+            self._scene = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["_scene"] = None
+        state["_geometries"] = OrderedDict()
+        state["_features"] = OrderedDict()
+        return state
+
+    # ------------------------------------------------------------------ episode
+
+    def geometry(self, obj: Mapping[str, Any]) -> shapes.ObjectGeometry:
+        """The ``ObjectGeometry`` of a spec's ``object`` part (cached per process)."""
+        key = _canonical(obj)
+        if key in self._geometries:
+            self._geometries.move_to_end(key)
+            return self._geometries[key]
+        kind = obj.get("kind") if isinstance(obj, Mapping) else None
+        if kind == "cylinder":
+            geom = shapes.hollow_cylinder(
+                _number(obj, "inner_radius", "object"),
+                _number(obj, "outer_radius", "object"),
+                _number(obj, "height", "object"),
+            )
+        elif kind == "mug":
+            if obj.get("set") != shapes.MUG_SET:
+                raise InvalidInputError(
+                    f"env object.set must be {shapes.MUG_SET!r}, got {obj.get('set')!r}"
+                )
+            geom = shapes.mug(obj.get("index"))
+        elif kind == "mesh":
+            if self._meshes is None:
+                raise InvalidInputError("a 'mesh' env needs the task's mesh_folder")
+            geom = self._meshes.geometry(str(obj.get("file")), str(obj.get("sha256")))
+        else:
+            raise InvalidInputError(
+                f"env object.kind must be 'cylinder', 'mug' or 'mesh', got {kind!r}"
+            )
+        self._geometries[key] = geom
+        while len(self._geometries) > _GEOMETRY_CACHE:
+            self._geometries.popitem(last=False)
+        return geom
+
+    def _scene_(self):
+        if self._scene is None:
+            from .scene import GraspScene
+
+            self._scene = GraspScene(self.camera)
+        return self._scene
+
+    def run_episode(
+        self, params: np.ndarray, env: EnvSpec, *, keep_image: bool = False
+    ) -> EpisodeRecord:
+        """One rollout with everything it saw and did; ``rollout`` is its cost."""
+        from .scene import Grasp
+
+        t0 = time.perf_counter()
+        z = np.asarray(params, dtype=np.float64)
+        if z.shape != (LATENT_DIM,) or not np.isfinite(z).all():
+            raise InvalidInputError(
+                f"params must be {LATENT_DIM} finite numbers (the latent z), got shape {z.shape}"
+            )
+        if not isinstance(env, Mapping) or "object" not in env or "pose" not in env:
+            raise InvalidInputError("env must be a dict with 'object' and 'pose' entries")
+        pose = env["pose"]
+        x, y, yaw = (_number(pose, k, "pose") for k in ("x", "y", "yaw"))
+        geom = self.geometry(env["object"])
+        scene = self._scene_()
+        scene.reset_arm()
+        scene.place_object(_canonical(env["object"]), geom, x, y, yaw)
+        t1 = time.perf_counter()
+        env_key = _canonical({"object": env["object"], "pose": [x, y, yaw]})
+        image = None
+        features = self._features.get(env_key)
+        if features is None or keep_image:
+            image = self.camera.normalise(scene.render_depth())
+        t2 = time.perf_counter()
+        if features is None:
+            features = extract_features(image, self.camera)
+            self._features[env_key] = features
+            while len(self._features) > _FEATURE_CACHE:
+                self._features.popitem(last=False)
+        else:
+            self._features.move_to_end(env_key)
+        command = decode_grasp(features, z)
+        t3 = time.perf_counter()
+        outcome = scene.execute(Grasp(command.x, command.y, command.height, command.yaw))
+        t4 = time.perf_counter()
+        p = self.profile
+        p["setup"] += t1 - t0
+        p["camera"] += t2 - t1
+        p["policy"] += t3 - t2
+        p["physics"] += t4 - t3
+        p["n"] += 1
+        return EpisodeRecord(image, features, command, outcome)
