@@ -68,7 +68,7 @@ class VhacdSettings:
 
 
 def default_cache_dir() -> Path:
-    """``$PAC_CERTIFY_CACHE``, else ``$XDG_CACHE_HOME/pac-certify``, else ``~/.cache/pac-certify``."""
+    """``$PAC_CERTIFY_CACHE``, else ``$XDG_CACHE_HOME/pac-certify``, else ``~/.cache/...``."""
     env = os.environ.get("PAC_CERTIFY_CACHE")
     if env:
         return Path(env)

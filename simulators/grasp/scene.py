@@ -19,6 +19,7 @@ the only things the camera sees, as if the image were taken before the arm enter
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import math
 import os
@@ -52,6 +53,12 @@ FINGER_OPEN = 0.04
 TABLE_HALF_EXTENTS = (0.45, 0.45, 0.025)
 TABLE_CENTER = (0.45, 0.0, -0.025)  # table top at z = 0; the Panda's base stands on it at (0,0)
 SHAPE_CACHE_SIZE = 256
+IK_ROUNDS = 4
+
+
+def _wrap(angle: float) -> float:
+    """Angle in [-π, π)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass(frozen=True)
@@ -133,6 +140,8 @@ class GraspScene:
         self.table = pb.createMultiBody(0.0, table_col, table_vis, TABLE_CENTER, **c)
         pb.changeDynamics(self.table, -1, lateralFriction=TABLE_FRICTION, **c)
         self.reset_arm()
+        park = pb.getLinkState(self.arm, GRASP_LINK, computeForwardKinematics=1, **c)[5]
+        self._park_hand_yaw = pb.getEulerFromQuaternion(park)[2]
 
     # ------------------------------------------------------------------ plumbing
 
@@ -147,20 +156,16 @@ class GraspScene:
     def close(self) -> None:
         """Disconnect the client and delete the temporary collision files; safe to call twice."""
         if self._client is not None:
-            try:
+            with contextlib.suppress(pb.error):
                 pb.disconnect(physicsClientId=self._client)
-            except pb.error:
-                pass
             self._client = None
         if self._tmp is not None:
             shutil.rmtree(self._tmp, ignore_errors=True)
             self._tmp = None
 
     def __del__(self) -> None:  # best effort; GraspTask.close() is the documented way
-        try:
+        with contextlib.suppress(Exception):
             self.close()
-        except Exception:
-            pass
 
     # ------------------------------------------------------------------ object
 
@@ -237,7 +242,7 @@ class GraspScene:
     def reset_arm(self, joints=PARK_POSE, fingers: float = FINGER_OPEN) -> None:
         """Teleport the arm to ``joints`` at rest and hold it there (motor targets reset too)."""
         c = self._kw
-        for j, q in zip(ARM_JOINTS, joints):
+        for j, q in zip(ARM_JOINTS, joints, strict=True):
             pb.resetJointState(self.arm, j, float(q), targetVelocity=0.0, **c)
         for j in FINGER_JOINTS:
             pb.resetJointState(self.arm, j, fingers, targetVelocity=0.0, **c)
@@ -266,29 +271,42 @@ class GraspScene:
     def inverse_kinematics(self, x: float, y: float, z: float, yaw: float) -> np.ndarray:
         """Joint angles putting the grasp target at (x, y, z), pointing down, closing along yaw.
 
-        Always solved from ``PARK_POSE`` (the arm is reset first), so it is deterministic.
+        The fingers close along the hand's y axis; pointing down (roll π), the closing direction
+        is at (hand yaw − π/2). The gripper is symmetric, so of the two hand yaws that give the
+        closing line ``yaw`` the one nearer the park pose's hand yaw is used (it keeps joint 7 away
+        from its limits). Solved from ``PARK_POSE`` and refined from its own solution until the
+        grasp target is within 0.1 mm (at most ``IK_ROUNDS`` rounds), so it is deterministic.
         """
         c = self._kw
-        for j, q in zip(ARM_JOINTS, PARK_POSE):
-            pb.resetJointState(self.arm, j, q, targetVelocity=0.0, **c)
-        # the fingers close along the hand's y axis; with the hand pointing down (roll π) the
-        # closing direction is at angle (hand yaw - π/2), so the hand yaw is yaw + π/2
-        orientation = pb.getQuaternionFromEuler([math.pi, 0.0, yaw + math.pi / 2.0])
-        ranges = [u - lo for lo, u in zip(self._lower, self._upper)]
-        q = pb.calculateInverseKinematics(
-            self.arm,
-            GRASP_LINK,
-            [x, y, z],
-            orientation,
-            lowerLimits=self._lower,
-            upperLimits=self._upper,
-            jointRanges=ranges,
-            restPoses=list(PARK_POSE),
-            maxNumIterations=200,
-            residualThreshold=1e-7,
-            **c,
-        )
-        return np.asarray(q[:7], dtype=np.float64)
+        hand_yaw = yaw + math.pi / 2.0
+        if abs(_wrap(hand_yaw - self._park_hand_yaw)) > math.pi / 2.0:
+            hand_yaw -= math.pi
+        orientation = pb.getQuaternionFromEuler([math.pi, 0.0, hand_yaw])
+        ranges = [u - lo for lo, u in zip(self._lower, self._upper, strict=True)]
+        seed = np.asarray(PARK_POSE, dtype=np.float64)
+        for _ in range(IK_ROUNDS):
+            for j, q in zip(ARM_JOINTS, seed, strict=True):
+                pb.resetJointState(self.arm, j, float(q), targetVelocity=0.0, **c)
+            q = pb.calculateInverseKinematics(
+                self.arm,
+                GRASP_LINK,
+                [x, y, z],
+                orientation,
+                lowerLimits=self._lower,
+                upperLimits=self._upper,
+                jointRanges=ranges,
+                restPoses=list(PARK_POSE),
+                maxNumIterations=200,
+                residualThreshold=1e-7,
+                **c,
+            )
+            seed = np.asarray(q[:7], dtype=np.float64)
+            for j, q in zip(ARM_JOINTS, seed, strict=True):
+                pb.resetJointState(self.arm, j, float(q), targetVelocity=0.0, **c)
+            reached = pb.getLinkState(self.arm, GRASP_LINK, computeForwardKinematics=1, **c)[4]
+            if math.dist(reached, (x, y, z)) < 1e-4:
+                break
+        return seed
 
     # ------------------------------------------------------------------ sensing and acting
 

@@ -295,7 +295,7 @@ def _tube(centre: np.ndarray, radius: float, sides: int) -> tuple[np.ndarray, np
     phi = 2.0 * math.pi * np.arange(sides) / sides
     rings = [
         c + radius * (np.cos(phi)[:, None] * nrm + np.sin(phi)[:, None] * binormal)
-        for c, nrm in zip(centre, normal)
+        for c, nrm in zip(centre, normal, strict=True)
     ]
     vertices = np.vstack([*rings, centre[0], centre[-1]])
     n = len(centre)
@@ -341,7 +341,7 @@ def mug(index: int) -> ObjectGeometry:
                 (r_out, z_out, (a0, am, a1)),
                 (r_in, z_in, (a0, a1)),
             )
-            for r, z in zip(r_list, z_list)
+            for r, z in zip(r_list, z_list, strict=True)
             for a in angs
         ]
         parts.append(np.array(pts))
