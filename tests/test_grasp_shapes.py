@@ -1,4 +1,4 @@
-"""Grasp task geometry: generator cylinders, procedural mugs, OBJ export and the user-mesh loader."""
+"""Grasp geometry: generator cylinders, procedural mugs, OBJ export and the user-mesh loader."""
 
 from __future__ import annotations
 
@@ -27,9 +27,12 @@ def test_cylinder_dims_follow_the_paper_size_rules():
     inner = np.array([d["inner_radius"] for d in dims])
     outer = np.array([d["outer_radius"] for d in dims])
     height = np.array([d["height"] for d in dims])
-    assert inner.min() >= 0.01 and inner.max() <= r_max
-    assert (outer >= inner + 0.003).all() and outer.max() <= 2 * r_max
-    assert height.min() >= 2 * r_max and height.max() <= 2 * (2 * r_max)
+    assert inner.min() >= 0.01
+    assert inner.max() <= r_max
+    assert (outer >= inner + 0.003).all()
+    assert outer.max() <= 2 * r_max
+    assert height.min() >= 2 * r_max
+    assert height.max() <= 2 * (2 * r_max)
     # the widest cylinder fits the 8 cm gripper
     assert 2 * outer.max() < shapes.GRIPPER_OPENING
 
@@ -49,7 +52,8 @@ def test_cylinder_generator_rejects_sizes_the_gripper_cannot_hold():
 def test_hollow_cylinder_mesh_matches_its_dimensions():
     g = shapes.hollow_cylinder(0.015, 0.03, 0.06)
     mesh = g.trimesh()
-    assert mesh.is_watertight and mesh.is_winding_consistent
+    assert mesh.is_watertight
+    assert mesh.is_winding_consistent
     # annulus volume π (r_o² − r_i²) h, up to the 40-gon approximation of the circles
     exact = math.pi * (0.03**2 - 0.015**2) * 0.06
     polygon = 0.5 * 40 * math.sin(2 * math.pi / 40) / math.pi  # area ratio of a 40-gon
@@ -67,7 +71,8 @@ def test_mug_meshes_are_watertight_and_stand_on_the_table(g):
     assert mesh.bounds[0, 2] == pytest.approx(0.0, abs=1e-12)
     # each of the two shells (body, handle) is closed on its own
     parts = mesh.split(only_watertight=False)
-    assert len(parts) == 2 and all(p.is_watertight for p in parts)
+    assert len(parts) == 2
+    assert all(p.is_watertight for p in parts)
 
 
 def test_mugs_are_deterministic_and_varied():
@@ -157,7 +162,8 @@ def test_vhacd_decomposition_is_cached_by_hash(tmp_path):
     again = MeshLibrary(tmp_path / "mugs", cache_dir=tmp_path / "cache")
     second = again.geometry(spec["file"], spec["sha256"])
     assert again.last_cache_hit is True
-    assert all(np.array_equal(a, b) for a, b in zip(first.convex_parts, second.convex_parts))
+    pairs = zip(first.convex_parts, second.convex_parts, strict=True)
+    assert all(np.array_equal(a, b) for a, b in pairs)
     # the hulls enclose the mesh's bounding box (up to V-HACD's voxel resolution)
     pts = np.vstack(first.convex_parts)
     assert np.allclose(pts.min(axis=0), first.vertices.min(axis=0), atol=3e-3)
@@ -189,7 +195,7 @@ def test_mesh_loader_rejects_bad_files(tmp_path):
         MeshLibrary(tmp_path / "nowhere")
     (tmp_path / "only_text").mkdir()
     (tmp_path / "only_text" / "notes.txt").write_text("hello")
-    with pytest.raises(InvalidInputError, match="no .obj or .stl"):
+    with pytest.raises(InvalidInputError, match=r"no \.obj or \.stl"):
         MeshLibrary(tmp_path / "only_text")
 
 
