@@ -227,3 +227,19 @@ def test_a_prior_trained_by_es_beats_the_initial_policy(task):
     trained = np.mean([task.rollout(mu, e) for e in held_out])
     assert initial >= 0.4  # the untrained decoder hugs the top and mostly fails
     assert trained <= initial - 0.3
+
+
+def test_report_picture_and_pixel_projection(task):
+    from simulators.grasp.plot import grasp_figure, project_to_pixels
+
+    cam = task.camera
+    depth = np.full((cam.resolution, cam.resolution), cam.height - 0.05)  # a plane 5 cm high
+    pts = cam.points(depth)
+    for i, j in ((0, 0), (17, 99), (127, 64)):
+        col, row = project_to_pixels(cam, *pts[i, j])
+        assert (row, col) == pytest.approx((i, j), abs=1e-9)
+    fig = grasp_figure(task, mugs=(0, 1), n_cylinders=1)
+    assert len(fig.axes) == 3 + 2  # three meshes, the depth image, the text panel
+    image_axes = fig.axes[3]
+    assert image_axes.images[0].get_array().shape == (cam.resolution, cam.resolution)
+    assert len(image_axes.lines) >= 3  # two fingers and the closing line

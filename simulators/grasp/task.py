@@ -28,6 +28,7 @@ The task pickles without its client, so process pools can ship it to workers.
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import time
@@ -176,7 +177,7 @@ class GraspTask(Task):
     def presets(self) -> Mapping[str, Mapping[str, Any]]:
         from .presets import PRESETS
 
-        return PRESETS
+        return copy.deepcopy(PRESETS)
 
     def close(self) -> None:
         if self._scene is not None:
