@@ -243,3 +243,53 @@ def test_report_picture_and_pixel_projection(task):
     image_axes = fig.axes[3]
     assert image_axes.images[0].get_array().shape == (cam.resolution, cam.resolution)
     assert len(image_axes.lines) >= 3  # two fingers and the closing line
+
+
+def test_task_pickles_without_its_client(task):
+    import pickle
+
+    env = task.sample_real(np.random.default_rng(4))
+    z = np.zeros(LATENT_DIM)
+    z[0], z[4] = 1.0, 1.0
+    expected = task.rollout(z, env)
+    clone = pickle.loads(pickle.dumps(task))
+    try:
+        assert clone._scene is None  # a fresh client is made on first use
+        assert clone.rollout(z, env) == expected
+        assert clone.config() == task.config()
+    finally:
+        clone.close()
+
+
+# keys of CONFIG_SCHEMA.md (the pipeline validates the same set)
+_SCHEMA = {
+    "prior": {"m", "l", "seed"},
+    "es": {"iterations", "pairs", "sigma", "learning_rate"},
+    "real": {"n_envs", "n_test", "seed"},
+    "certify": {"delta", "objective"},
+    "baseline": {"enabled", "prior_fraction"},
+}
+
+
+def test_presets_use_schema_keys_and_the_requested_sizes(task):
+    presets = task.presets()
+    assert set(presets) == {"smoke", "laptop", "paper"}
+    for name, preset in presets.items():
+        assert set(preset) <= set(_SCHEMA), name
+        for section, values in preset.items():
+            assert set(values) <= _SCHEMA[section], (name, section)
+    assert presets["laptop"]["prior"]["m"] == 10
+    assert presets["laptop"]["real"]["n_envs"] == 200
+    assert (presets["paper"]["prior"]["m"], presets["paper"]["prior"]["l"]) == (50, 50)
+    assert presets["paper"]["real"]["n_envs"] == 500
+    smoke = presets["smoke"]
+    es_rollouts = (
+        smoke["prior"]["m"]
+        * smoke["es"]["iterations"]
+        * 2
+        * smoke["es"]["pairs"]
+        * smoke["prior"]["l"]
+    )
+    assert es_rollouts <= 500  # ~10 s of ES at the measured ≥ 30 rollouts/s/core
+    presets["smoke"]["prior"]["m"] = 99  # a copy: the task's presets are not changed
+    assert task.presets()["smoke"]["prior"]["m"] == 3

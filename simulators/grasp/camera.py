@@ -5,8 +5,8 @@ straight down, whose image is cropped to the workspace and whose depth is normal
 central part of a pinhole image is exactly a pinhole camera with a narrower frustum (same centre,
 same focal length in pixels of the crop), so the camera renders the crop directly: a
 ``resolution``² image of the ``footprint``-wide square of the table under the camera, i.e. the
-central ``crop_fraction`` of the 90° image. Rendering the crop directly is both exact and ~30×
-cheaper than rendering the full image at the same pixel density.
+central ``crop_fraction`` (≈ 18 %) of the 90° image. Rendering the crop directly is exact and
+renders 128² pixels instead of the ≈ 700² the full image would need at the same pixel density.
 
 Depth is returned in metres along the optical axis and, for the policy, normalised to [0, 1]
 between the near and far planes. ``points`` turns a depth image back into world points with the

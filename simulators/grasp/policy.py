@@ -29,9 +29,12 @@ from parts whose meaning is known:
    ====  ==============================================================================
 
    z = 0 is the decoder's untrained mean proposal: grasp the silhouette centroid with the
-   fingertips 2 mm below the top, closing across the principal axis. It lifts a cylinder roughly
-   a third of the time (measured: fingertips 2 mm deep → 40 %, 4 mm → 92 %, 6 mm → 100 % on 40
-   generated cylinders); the depth, the centre and, on mugs, the yaw are what training tunes.
+   fingertips 2 mm below the top, closing across the principal axis. Measured (100 envs each):
+   it lifts 19 % of generated cylinders and 7 % of mugs, while z = (1, 0, 0, 0, 1, 0, …) (rim
+   centre, fingertips 12 mm deep) lifts 100 % of both. The depth matters most (exact centre,
+   40 cylinders: fingertips 0 / 2 / 4 / 6 mm below the top → 2.5 / 12.5 / 72.5 / 92.5 %), then
+   the centre (the silhouette is biased by perspective), and for mugs the handle; this is what
+   training tunes.
 
 **Training and certification (Alg. 1 with a Gaussian on z).** The task's parameter vector θ is
 z itself (``policy_dim = 10``, ``initial_params() = 0``), and ``rollout(z, env)`` is deterministic.

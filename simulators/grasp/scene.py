@@ -12,9 +12,10 @@ Physics runs at 240 Hz with gravity. Bullet multiplies the two bodies' friction 
 the finger (1.0, from the URDF) on an object (``OBJECT_FRICTION``) gives μ = 0.8, and an object on
 the table (``TABLE_FRICTION``) μ = 0.4.
 
-The arm is made invisible to the camera (alpha 0): TinyRenderer then skips its ~100k triangles and
-a 128×128 depth image of table + object costs ~3 ms instead of ~20 ms; the object and the table are
-the only things the camera sees, as if the image were taken before the arm entered the view.
+The arm is made invisible to the camera (alpha 0): TinyRenderer then skips its visual meshes and
+a 128×128 depth image of table + object costs ~3.6 ms instead of ~20 ms (measured, even with the
+arm parked outside the view); the object and the table are the only things the camera sees, as if
+the image were taken before the arm entered the view.
 """
 
 from __future__ import annotations
