@@ -34,6 +34,7 @@ import math
 import time
 from collections import OrderedDict
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
@@ -45,6 +46,7 @@ from . import shapes
 from .camera import DepthCamera
 from .meshes import MeshLibrary
 from .policy import LATENT_DIM, GraspCommand, ObjectFeatures, decode_grasp, extract_features
+from .scene import Grasp, GraspOutcome, GraspScene
 
 __all__ = ["POSE_RANGES", "EpisodeRecord", "GraspTask"]
 
@@ -54,14 +56,14 @@ _GEOMETRY_CACHE = 512
 _FEATURE_CACHE = 4096
 
 
+@dataclass(frozen=True)
 class EpisodeRecord:
     """Everything one rollout saw and did (for plots and debugging)."""
 
-    def __init__(self, image, features, command, outcome):
-        self.image: np.ndarray = image  # normalised depth image, or None if it came from cache
-        self.features: ObjectFeatures = features
-        self.command: GraspCommand = command
-        self.outcome = outcome
+    image: np.ndarray | None  # normalised depth image (None when the features came from cache)
+    features: ObjectFeatures
+    command: GraspCommand
+    outcome: GraspOutcome
 
     @property
     def cost(self) -> float:
@@ -227,8 +229,6 @@ class GraspTask(Task):
 
     def _scene_(self):
         if self._scene is None:
-            from .scene import GraspScene
-
             self._scene = GraspScene(self.camera)
         return self._scene
 
@@ -236,8 +236,6 @@ class GraspTask(Task):
         self, params: np.ndarray, env: EnvSpec, *, keep_image: bool = False
     ) -> EpisodeRecord:
         """One rollout with everything it saw and did; ``rollout`` is its cost."""
-        from .scene import Grasp
-
         t0 = time.perf_counter()
         z = np.asarray(params, dtype=np.float64)
         if z.shape != (LATENT_DIM,) or not np.isfinite(z).all():
