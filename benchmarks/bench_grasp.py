@@ -106,6 +106,22 @@ def bench_reference_episode(n: int) -> dict:
     return times
 
 
+def bench_ik(n: int) -> dict:
+    """Inverse kinematics solve time (three per rollout, counted in "physics" above)."""
+    scene = GraspScene()
+    rng = np.random.default_rng(0)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        scene.inverse_kinematics(
+            rng.uniform(0.45, 0.55),
+            rng.uniform(-0.05, 0.05),
+            rng.uniform(0.02, 0.15),
+            rng.uniform(-1.5, 1.5),
+        )
+    scene.close()
+    return {"ms_per_solve": 1e3 * (time.perf_counter() - t0) / n}
+
+
 def bench_camera(n: int) -> dict:
     scene = GraspScene()
     g = shapes.mug(0)
@@ -199,6 +215,7 @@ def main() -> None:
         "rollouts": bench_rollouts(args.n),
         "episode_vs_reference": bench_reference_episode(20),
         "camera": bench_camera(30),
+        "ik": bench_ik(100),
         "vhacd": bench_vhacd(),
     }
     if args.fidelity:
@@ -225,6 +242,7 @@ def main() -> None:
         f"camera   : {c['ms_arm_hidden']:.1f} ms (arm hidden) vs {c['ms_arm_visible']:.1f} ms "
         f"(arm visible): {c['ratio']:.1f}x"
     )
+    print(f"ik       : {result['ik']['ms_per_solve']:.2f} ms per solve (3 per rollout)")
     v = result["vhacd"]
     print(
         f"vhacd    : build {v['build_s']:.2f} s ({v['hulls']} hulls), cache hit "
