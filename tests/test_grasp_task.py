@@ -293,3 +293,25 @@ def test_presets_use_schema_keys_and_the_requested_sizes(task):
     assert es_rollouts <= 500  # ~10 s of ES at the measured ≥ 30 rollouts/s/core
     presets["smoke"]["prior"]["m"] = 99  # a copy: the task's presets are not changed
     assert task.presets()["smoke"]["prior"]["m"] == 3
+
+
+def test_missing_pybullet_names_the_sim_extra():
+    code = (
+        "import sys; sys.modules['pybullet'] = None\n"
+        "import simulators\n"
+        "try:\n"
+        "    simulators.make('grasp')\n"
+        "except simulators.MissingDependencyError as exc:\n"
+        "    print(exc)\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"},
+        timeout=60,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "pac-certify[sim]" in proc.stdout
+    assert "pybullet" in proc.stdout
