@@ -218,6 +218,12 @@ class GraspTask(Task):
             if self._meshes is None:
                 raise InvalidInputError("a 'mesh' env needs the task's mesh_folder")
             geom = self._meshes.geometry(str(obj.get("file")), str(obj.get("sha256")))
+            tallest = self.camera.height - self.camera.near - 0.02
+            if geom.top_height > tallest:
+                raise InvalidInputError(
+                    f"mesh file {obj.get('file')!r} is {geom.top_height:.3f} m tall; the overhead "
+                    f"camera sees objects up to {tallest:.2f} m (check mesh_units / mesh_scale)"
+                )
         else:
             raise InvalidInputError(
                 f"env object.kind must be 'cylinder', 'mug' or 'mesh', got {kind!r}"
