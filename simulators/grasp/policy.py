@@ -69,7 +69,7 @@ __all__ = [
 LATENT_DIM = 10
 OBJECT_THRESHOLD = 0.003  # points this high above the table belong to the object
 RIM_BAND = 0.004  # points within this of the top are the rim
-DEFAULT_TIP_DEPTH = 0.002  # z = 0 puts the fingertips this far below the observed top
+DEFAULT_TIP_DEPTH = 0.0  # z = 0 puts the fingertips level with the observed top
 WORKSPACE_CENTER = (0.5, 0.0)
 
 

@@ -51,6 +51,9 @@ ARM_FORCES = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
 #: then ~40 cm above the table, well outside the camera's view of the workspace
 PARK_POSE = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)
 FINGER_OPEN = 0.04
+#: finger speed limit, m/s (the URDF's; PyBullet does not apply it by itself: unlimited, the
+#: fingers hit the object at ~0.7 m/s and sink 3-5 mm into it in one step)
+FINGER_SPEED = 0.2
 TABLE_HALF_EXTENTS = (0.45, 0.45, 0.025)
 TABLE_CENTER = (0.45, 0.0, -0.025)  # table top at z = 0; the Panda's base stands on it at (0,0)
 SHAPE_CACHE_SIZE = 256
@@ -88,6 +91,7 @@ class EpisodeTiming:
     lift_height: float = 0.10  # the paper lifts by 10 cm
     grip_force: float = 40.0  # N per finger
     clearance: float = 0.01  # the descent starts this far above the object's top
+    guard_force: float = 15.0  # N: the descent stops when the gripper presses down this hard
     min_clearance: float = 0.02  # success needs the object's lowest point this high at the end
     slip_speed: float = float("inf")  # and the object sinking in the fingers slower than this
 
@@ -260,14 +264,16 @@ class GraspScene:
             forces=ARM_FORCES,
             **c,
         )
-        pb.setJointMotorControlArray(
-            self.arm,
-            FINGER_JOINTS,
-            pb.POSITION_CONTROL,
-            targetPositions=[fingers, fingers],
-            forces=[finger_force, finger_force],
-            **c,
-        )
+        for j in FINGER_JOINTS:  # the array call has no maxVelocity
+            pb.setJointMotorControl2(
+                self.arm,
+                j,
+                pb.POSITION_CONTROL,
+                targetPosition=fingers,
+                force=finger_force,
+                maxVelocity=FINGER_SPEED,
+                **c,
+            )
 
     def inverse_kinematics(self, x: float, y: float, z: float, yaw: float) -> np.ndarray:
         """Joint angles putting the grasp target at (x, y, z), pointing down, closing along yaw.
@@ -320,8 +326,13 @@ class GraspScene:
 
         The arm is teleported (joint reset) to the grasp pose raised to ``clearance`` above the
         object's top: free-space motion above the object cannot change the outcome, so it is not
-        simulated. Success: at the end the object's lowest point is more than half the lift
-        height above the table and the object touches the gripper.
+        simulated. The descent (at ``descend_speed``) is a guarded move: it stops where the
+        gripper first presses down on the object or the table with more than ``guard_force``
+        (a finger landing on a rim), as the real arm's contact detection would, instead of
+        pushing the finger through the rim. The fingers then close (at most 0.2 m/s, with
+        ``grip_force``), the arm lifts by ``lift_height`` and holds. Success: at the end the
+        object touches the gripper, not the table, and its lowest point is above
+        ``min_clearance``.
         """
         if self._object is None:
             raise RuntimeError("place_object() first")
@@ -334,15 +345,25 @@ class GraspScene:
         self.reset_arm(q_start, FINGER_OPEN)
         steps = 0
         n_descend = t.descend_steps(start - grasp.height)
+        q_held, guarded = q_grasp, False
         for i in range(n_descend):
             s = (i + 1) / n_descend
-            self._command(q_start + s * (q_grasp - q_start), FINGER_OPEN, 100.0)
+            q_target = q_start + s * (q_grasp - q_start)
+            self._command(q_target, FINGER_OPEN, 100.0)
             pb.stepSimulation(**c)
             steps += 1
-        self._command(q_grasp, 0.0, t.grip_force)
+            if self._pressing_down() > t.guard_force:
+                # a guarded move, as the real arm's contact detection does: stop where it is
+                q_held, guarded = self._arm_joints(), True
+                break
+        if guarded:
+            here = pb.getLinkState(self.arm, GRASP_LINK, computeForwardKinematics=1, **c)[4]
+            q_lift = self.inverse_kinematics(grasp.x, grasp.y, here[2] + t.lift_height, yaw)
+        self._command(q_held, 0.0, t.grip_force)
         for _ in range(t.close):
             pb.stepSimulation(**c)
             steps += 1
+        q_grasp = q_held
         for i in range(t.lift):
             s = (i + 1) / t.lift
             self._command(q_grasp + s * (q_lift - q_grasp), 0.0, t.grip_force)
@@ -365,6 +386,23 @@ class GraspScene:
             slip_speed=float(v_hand[2] - v_obj[2]),
             steps=steps,
         )
+
+    def _arm_joints(self) -> np.ndarray:
+        states = pb.getJointStates(self.arm, ARM_JOINTS, **self._kw)
+        return np.array([st[0] for st in states], dtype=np.float64)
+
+    def _pressing_down(self) -> float:
+        """Total normal force (N) with which the gripper presses down on the object or the table.
+
+        Contacts whose normal (from the other body towards the arm) points up, i.e. a finger
+        resting on a rim or on the table, count; side contacts of the fingers do not.
+        """
+        force = 0.0
+        for other in (self._object, self.table):
+            for cp in pb.getContactPoints(self.arm, other, **self._kw):
+                if cp[7][2] > 0.5:
+                    force += cp[9]
+        return force
 
     def object_pose(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         pos, orn = pb.getBasePositionAndOrientation(self._object, **self._kw)
