@@ -29,12 +29,13 @@ from parts whose meaning is known:
    ====  ==============================================================================
 
    z = 0 is the decoder's untrained mean proposal: grasp the silhouette centroid with the
-   fingertips 2 mm below the top, closing across the principal axis. Measured (100 envs each):
-   it lifts 19 % of generated cylinders and 7 % of mugs, while z = (1, 0, 0, 0, 1, 0, …) (rim
-   centre, fingertips 12 mm deep) lifts 100 % of both. The depth matters most (exact centre,
-   40 cylinders: fingertips 0 / 2 / 4 / 6 mm below the top → 2.5 / 12.5 / 72.5 / 92.5 %), then
-   the centre (the silhouette is biased by perspective), and for mugs the handle; this is what
-   training tunes.
+   fingertips level with the observed top, closing across the principal axis. Measured (100
+   envs each): it lifts 45 % of generated cylinders and 29 % of mugs, while z = (1, 0, 0, 0, 1,
+   0, …) (rim centre, fingertips 1 cm deep) lifts 99 % and 100 %. What matters (60 cylinders,
+   random yaw): the depth (exact centre; fingertips 0 / 2 / 5 / 10 / 20 mm below the top → 53 /
+   87 / 93 / 98 / 100 %) and the centre (fingertips 1 cm deep; off by 3 / 6 / 10 mm → 97 / 87 /
+   73 %: a finger lands on the rim); on mugs the yaw hardly matters (closing along or across the
+   handle: 99 % vs 100 %). Training tunes the depth and the centre.
 
 **Training and certification (Alg. 1 with a Gaussian on z).** The task's parameter vector θ is
 z itself (``policy_dim = 10``, ``initial_params() = 0``), and ``rollout(z, env)`` is deterministic.

@@ -13,8 +13,8 @@ Rollouts per run ≈ ES        m · iterations · 2 · pairs · l
 
 The latent scale of the policy (``policy``) makes σ = 0.5 a step of ~5 mm in the grasp depth,
 which is what ES needs to see successes next to failures from z = 0; the test suite's plain
-antithetic NES (σ = 0.5, 4 pairs, 8 iterations, 8 cylinders) takes the held-out cylinder failure
-rate from ~0.7 to ~0.
+antithetic NES (σ = 0.5, 4 pairs, 8 iterations, 8 cylinders) takes the failure rate on 24 held-out
+cylinders from 0.54 (z = 0) to 0.04.
 """
 
 from __future__ import annotations
