@@ -10,7 +10,7 @@ Reports (one process, one core):
 - the share of the time in setup (object swap, arm reset), camera, policy and physics (stepping
   plus the three inverse-kinematics solves);
 - in-run baselines, as ratios: the default episode against a slow reference episode (descend at
-  5 cm/s, close 0.4 s, lift over 1 s, hold 1 s), and the 128×128 depth image with the Panda
+  5 cm/s, close for a full 0.4 s, lift over 1 s, hold 1 s), and the 128×128 depth image with the Panda
   invisible to the camera (the default) against the Panda visible;
 - V-HACD: build time of one mug exported as OBJ, and the cache-hit time;
 - with ``--fidelity N``: on N random grasps, how often the default (few-steps) episode agrees
@@ -33,7 +33,7 @@ from simulators.grasp import GraspTask, export_mugs, shapes
 from simulators.grasp.meshes import MeshLibrary
 from simulators.grasp.scene import EpisodeTiming, Grasp, GraspScene
 
-REFERENCE = EpisodeTiming(descend_speed=0.05, close=96, lift=240, hold=240)
+REFERENCE = EpisodeTiming(descend_speed=0.05, close=96, settle=96, lift=240, hold=240)
 
 
 def _z() -> np.ndarray:

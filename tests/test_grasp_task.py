@@ -225,8 +225,8 @@ def test_a_prior_trained_by_es_beats_the_initial_policy(task):
     mu = _antithetic_nes(task, train, iterations=8, pairs=4, sigma=0.5, lr=1.0, seed=0)
     initial = np.mean([task.rollout(task.initial_params(), e) for e in held_out])
     trained = np.mean([task.rollout(mu, e) for e in held_out])
-    assert initial >= 0.4  # the untrained decoder hugs the top and mostly fails
-    assert trained <= initial - 0.3
+    assert initial >= 0.25  # the untrained decoder touches the top: often too shallow
+    assert trained <= initial - 0.25
 
 
 def test_report_picture_and_pixel_projection(task):

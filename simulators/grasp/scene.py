@@ -85,7 +85,9 @@ class EpisodeTiming:
     """How many simulation steps each phase of the episode takes (at 240 Hz)."""
 
     descend_speed: float = 0.25  # m/s; the descent takes ceil(distance / speed / dt) steps
-    close: int = 18
+    close: int = 72  # at most; the fingers travel ≤ 4 cm at 0.2 m/s = 48 steps
+    settle: int = 6  # the close ends once the fingers have been still this many steps
+    finger_rest_speed: float = 0.005  # m/s: a finger slower than this is still
     lift: int = 30
     hold: int = 6
     lift_height: float = 0.10  # the paper lifts by 10 cm
@@ -360,9 +362,14 @@ class GraspScene:
             here = pb.getLinkState(self.arm, GRASP_LINK, computeForwardKinematics=1, **c)[4]
             q_lift = self.inverse_kinematics(grasp.x, grasp.y, here[2] + t.lift_height, yaw)
         self._command(q_held, 0.0, t.grip_force)
-        for _ in range(t.close):
+        still = 0
+        for _ in range(t.close):  # until the fingers have stopped for `settle` steps
             pb.stepSimulation(**c)
             steps += 1
+            speeds = [abs(st[1]) for st in pb.getJointStates(self.arm, FINGER_JOINTS, **c)]
+            still = still + 1 if max(speeds) < t.finger_rest_speed else 0
+            if still >= t.settle:
+                break
         q_grasp = q_held
         for i in range(t.lift):
             s = (i + 1) / t.lift
