@@ -290,7 +290,7 @@ def test_presets_use_schema_keys_and_the_requested_sizes(task):
         * smoke["es"]["pairs"]
         * smoke["prior"]["l"]
     )
-    assert es_rollouts <= 500  # ~10 s of ES at the measured ≥ 30 rollouts/s/core
+    assert es_rollouts <= 500  # ≤ 25 s of ES at the planning rate of 20 rollouts/s/core
     presets["smoke"]["prior"]["m"] = 99  # a copy: the task's presets are not changed
     assert task.presets()["smoke"]["prior"]["m"] == 3
 

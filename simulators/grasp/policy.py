@@ -30,12 +30,14 @@ from parts whose meaning is known:
 
    z = 0 is the decoder's untrained mean proposal: grasp the silhouette centroid with the
    fingertips level with the observed top, closing across the principal axis. Measured (100
-   envs each): it lifts 45 % of generated cylinders and 29 % of mugs, while z = (1, 0, 0, 0, 1,
-   0, …) (rim centre, fingertips 1 cm deep) lifts 99 % and 100 %. What matters (60 cylinders,
-   random yaw): the depth (exact centre; fingertips 0 / 2 / 5 / 10 / 20 mm below the top → 53 /
-   87 / 93 / 98 / 100 %) and the centre (fingertips 1 cm deep; off by 3 / 6 / 10 mm → 97 / 87 /
-   73 %: a finger lands on the rim); on mugs the yaw hardly matters (closing along or across the
-   handle: 99 % vs 100 %). Training tunes the depth and the centre.
+   envs each): it lifts 58 % of generated cylinders and 43 % of mugs, while z = (1, 0, 0, 0, 1,
+   0, …) (rim centre, fingertips 1 cm deep) lifts 100 % of both. What matters (60 envs, random
+   yaw): the depth (exact centre; fingertips 0 / 2 / 5 / 10 mm below the top → 62 / 95 / 97 /
+   100 % of cylinders), the centre (fingertips 1 cm deep; off by 3 / 6 / 10 mm → 100 / 90 / 80 %:
+   a finger lands on the rim and the guarded descent stops there) and, on mugs only, the yaw
+   once the grasp is deep (fingertips 2.5 / 4 cm deep: closing along the handle lifts 76 / 69 %,
+   across it 100 %). Cylinders teach the depth and the centre but not the yaw: that is the gap
+   between D_gen and D that the posterior has to handle.
 
 **Training and certification (Alg. 1 with a Gaussian on z).** The task's parameter vector θ is
 z itself (``policy_dim = 10``, ``initial_params() = 0``), and ``rollout(z, env)`` is deterministic.
