@@ -38,7 +38,7 @@ REFERENCE = EpisodeTiming(descend_speed=0.05, close=96, settle=96, lift=240, hol
 
 def _z() -> np.ndarray:
     z = np.zeros(10)
-    z[0], z[4] = 1.0, 1.0  # rim centre, fingertips 1.2 cm below the top: a good policy
+    z[0], z[4] = 1.0, 1.0  # rim centre, fingertips 1 cm below the top: a good policy
     return z
 
 

@@ -106,9 +106,9 @@ def test_costs_are_binary_and_z_matters(task):
     envs = [task.sample_generated(np.random.default_rng([5, i])) for i in range(6)]
     envs += [task.sample_real(np.random.default_rng([6, i])) for i in range(6)]
     good = np.zeros(LATENT_DIM)
-    good[0], good[4] = 1.0, 1.0  # rim centre, fingertips 1.2 cm below the top
+    good[0], good[4] = 1.0, 1.0  # rim centre, fingertips 1 cm below the top
     bad = np.zeros(LATENT_DIM)
-    bad[4] = -2.0  # fingertips 1.8 cm above the top
+    bad[4] = -2.0  # fingertips 2 cm above the top
     for z in (task.initial_params(), good, bad):
         costs = [task.rollout(z, env) for env in envs]
         assert set(costs) <= {0.0, 1.0}

@@ -88,7 +88,7 @@ def grasp_figure(
     """Figure with ``mugs`` (indices), ``n_cylinders`` generated cylinders and one grasp.
 
     The grasp is the policy with latent ``params`` (default: a trained-looking z: rim centre,
-    fingertips 1.2 cm below the top, closing across the handle) on mug ``mugs[0]`` at a pose drawn
+    fingertips 1 cm below the top, closing across the handle) on mug ``mugs[0]`` at a pose drawn
     from ``seed``. ``task`` is a ``GraspTask`` (one is made and closed here if None).
     """
     from matplotlib.figure import Figure
