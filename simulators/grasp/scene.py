@@ -82,7 +82,15 @@ class Grasp:
 
 @dataclass(frozen=True)
 class EpisodeTiming:
-    """How many simulation steps each phase of the episode takes (at 240 Hz)."""
+    """How many simulation steps each phase of the episode takes (at 240 Hz), and its forces.
+
+    The defaults are the fewest steps measured to reproduce a slow reference episode (descend at
+    5 cm/s, close for 0.4 s, lift over 1 s, hold 1 s; ``benchmarks/bench_grasp.py --fidelity``):
+    on 300 random near-centre grasps of cylinders and mugs the default (~90-120 steps) agrees with
+    the reference on 93.0 % of grasps, while the reference agrees with itself on only 96.0 % when
+    the grasp moves by 0.1 mm (the contact physics' own sensitivity); the success rates are 85.0 %
+    vs 86.0 % (9 grasps flip one way, 12 the other). 2.5× more steps (232) reach only 94.0 %.
+    """
 
     descend_speed: float = 0.25  # m/s; the descent takes ceil(distance / speed / dt) steps
     close: int = 72  # at most; the fingers travel ≤ 4 cm at 0.2 m/s = 48 steps
@@ -95,7 +103,9 @@ class EpisodeTiming:
     clearance: float = 0.01  # the descent starts this far above the object's top
     guard_force: float = 15.0  # N: the descent stops when the gripper presses down this hard
     min_clearance: float = 0.02  # success needs the object's lowest point this high at the end
-    slip_speed: float = float("inf")  # and the object sinking in the fingers slower than this
+    # and the object sinking in the fingers slower than this (inf: off; it did not improve the
+    # agreement with the reference)
+    slip_speed: float = float("inf")
 
     def descend_steps(self, distance: float) -> int:
         return max(1, math.ceil(distance / (self.descend_speed * TIME_STEP) - 1e-9))
