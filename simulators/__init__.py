@@ -49,6 +49,12 @@ _BUILTIN_TASKS: tuple[tuple[str, str, str | None, str], ...] = (
         None,
         "point robot with range beams crossing a field of discs (numpy, tests and tutorials)",
     ),
+    (
+        "grasp",
+        "simulators.grasp:GraspTask",
+        "sim",
+        "Franka Panda mug grasping from an overhead depth image (paper §V-B)",
+    ),
 )
 
 for _name, _entry, _extra, _description in _BUILTIN_TASKS:
