@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from . import bounds
+from ._sums import sum_with_error
 from ._validate import check_choice, check_delta, check_nonnegative, check_positive_int
 from .certificate import Certificate, guarantee_sentence
 from .costs import CostMatrix, as_cost_matrix
@@ -446,6 +447,9 @@ def certify_sampled(
     delta_prime: float,
     kind: str = "kl",
     xi: str = "2sqrtn",
+    per_env_draws: bool = False,
+    q: object = None,
+    prior: object = None,
     validation_costs: object = None,
     comparisons: Mapping[str, Any] | None = None,
     provenance: Mapping[str, Any] | None = None,
@@ -454,7 +458,13 @@ def certify_sampled(
     """Certify a continuous posterior P from L policies sampled from it (Ren et al. 2020 style).
 
     ``sampled_costs`` is the L×N matrix of L policies drawn i.i.d. from P (after P was chosen)
-    on the N real environments; ``kl`` is KL(P‖P0) (or an upper bound on it).
+    on the N real environments; ``kl`` is KL(P‖P0) (or an upper bound on it). With
+    ``per_env_draws=True`` every entry used its own independent draw from P (row r, env j: a
+    fresh policy), so the L·N entries are independent [0, 1] variables whose mean has
+    expectation C_S(P), and the sample convergence bound uses n = L·N (Hoeffding 1963 holds for
+    independent, not identically distributed, bounded variables). ``q``/``prior`` optionally
+    record the mixture weights over the prior components that define P (e.g. a posterior over
+    m Gaussian prior policies) and must then satisfy KL(q‖q0) ≤ ``kl``.
     ``validation_costs`` (L′×N_test) are sampled policies on held-out environments. First the sample
     convergence bound (Langford & Caruana 2002) bounds the exact empirical cost C_S(P) with
     probability ≥ 1 − δ′ over the policy samples, then the PAC-Bayes bound is applied at δ:
@@ -467,14 +477,17 @@ def certify_sampled(
         raise InvalidInputError(f"delta + delta_prime must be < 1, got {delta + delta_prime!r}")
     kl_value = float(check_nonnegative(kl, "kl"))
     kind = check_choice(kind, "kind", OBJECTIVES)
-    n_samples, n = matrix.m, matrix.n_envs
-    emp_estimate = float(np.asarray(matrix.costs).mean())
+    n = matrix.n_envs
+    n_samples = matrix.m * n if per_env_draws else matrix.m
+    total_cost, err = sum_with_error(np.asarray(matrix.costs).reshape(-1))
+    # the estimate Ĉ_L, rounded up (the bound is increasing in it)
+    emp_estimate = min(float(np.nextafter((total_cost + err) / matrix.costs.size, np.inf)), 1.0)
+    weights, prior_weights = _mixture(q, prior, kl_value)
     result = bounds.pac_bayes_sampled(
         emp_estimate, n_samples, kl_value, n, delta, delta_prime, kind=kind, xi=xi
     )
     total = delta + delta_prime
     sample_bound = bounds.sample_convergence(emp_estimate, n_samples, delta_prime)
-    q = np.full(n_samples, 1.0 / n_samples)
     return Certificate(
         guarantee=guarantee_sentence(
             bound=result.value,
@@ -491,23 +504,27 @@ def certify_sampled(
         delta=total,
         delta_split={"pac-bayes": delta, "sample-convergence": delta_prime},
         n_envs=n,
-        m=n_samples,
+        m=weights.size,
         objective=kind,
         xi=xi,
         family=("pac-bayes",),
         costs_binary=matrix.binary,
         emp_cost=emp_estimate,
         kl=kl_value,
-        q=tuple(q.tolist()),
-        prior=(),
-        policy_names=matrix.policy_names,
+        q=tuple(weights.tolist()),
+        prior=tuple(prior_weights.tolist()),
+        policy_names=tuple(f"component_{i}" for i in range(weights.size))
+        if q is not None
+        else matrix.policy_names,
         bounds={result.kind: result.to_dict(), sample_bound.kind: sample_bound.to_dict()},
         solver={"name": "none", "status": "sampled posterior", "iterations": 0},
-        diagnostics={"warnings": [], "n_samples": n_samples},
+        diagnostics={"warnings": [], "n_samples": n_samples, "per_env_draws": per_env_draws},
         created=created or utc_now(),
         inputs={"costs": {"content_sha256": matrix.sha256, "shape": [n_samples, n]}},
         sampled={
             "n_samples": n_samples,
+            "n_sampled_policies": matrix.m,
+            "per_env_draws": per_env_draws,
             "emp_cost_estimate": emp_estimate,
             "emp_cost_bound": sample_bound.value,
             "delta_prime": delta_prime,
@@ -523,8 +540,30 @@ def certify_sampled(
         comparisons=dict(comparisons or {}),
         provenance=dict(provenance or {}),
         environment=environment_info(),
-        settings={"delta": delta, "delta_prime": delta_prime, "kind": kind, "xi": xi},
+        settings={
+            "delta": delta,
+            "delta_prime": delta_prime,
+            "kind": kind,
+            "xi": xi,
+            "per_env_draws": per_env_draws,
+        },
     )
+
+
+def _mixture(q: object, prior: object, kl: float) -> tuple[np.ndarray, np.ndarray]:
+    """Mixture weights (q, q0) of a sampled posterior; checks KL(q‖q0) ≤ the stated kl."""
+    if q is None:
+        if prior is not None:
+            raise InvalidInputError("prior is only meaningful together with q")
+        return np.ones(1), np.ones(1)
+    from ._validate import check_probability_vector
+
+    weights = check_probability_vector(q, "q")
+    prior_weights = _prior(prior, weights.size)
+    needed = float(bounds.kl_categorical(weights, prior_weights))
+    if needed > kl:
+        raise InvalidInputError(f"kl={kl!r} is below KL(q‖q0) = {needed!r} of the given q")
+    return weights, prior_weights
 
 
 def data_splitting_baseline(

@@ -284,3 +284,23 @@ def test_cli_missing_file(run_cli, tmp_path):
     proc = run_cli("certify", str(tmp_path / "missing.npy"))
     assert proc.returncode == 2
     assert "does not exist" in proc.stderr
+
+
+def test_sampled_certificate_with_per_env_draws_and_mixture_weights():
+    rng = np.random.default_rng(8)
+    draws = bernoulli_costs(rng, [0.1] * 2, 150)  # 2 repetitions × N = 150, one draw each
+    q, prior = np.array([0.7, 0.2, 0.1]), np.full(3, 1 / 3)
+    kl = float(ref.kl_categorical(q, prior)) + 1e-12
+    cert = certify_sampled(
+        draws, kl=kl, delta=0.009, delta_prime=0.001, per_env_draws=True, q=q, prior=prior
+    )
+    assert cert.sampled["n_samples"] == 300
+    assert cert.m == 3
+    assert cert.q == pytest.approx(tuple(q))
+    emp_bound = ref.kl_inv_upper(draws.mean(), ref.mp.log(2 / ref.mp.mpf(0.001)) / 300)
+    assert cert.sampled["emp_cost_bound"] >= emp_bound
+    expected = ref.pac_bayes_kl(emp_bound, kl, 150, 0.009)
+    assert cert.bound >= expected
+    assert cert.bound - expected < 1e-8
+    with pytest.raises(InvalidInputError, match="below KL"):
+        certify_sampled(draws, kl=0.01, delta=0.01, delta_prime=0.01, q=q, prior=prior)
