@@ -39,7 +39,12 @@ class RelativeEntropyProgram:
     """
 
     #: settings tried, in order, when Clarabel stops with a numerical failure
-    FALLBACK_SETTINGS: tuple[dict[str, Any], ...] = ({}, {"equilibrate_enable": False})
+    FALLBACK_SETTINGS: tuple[dict[str, Any], ...] = (
+        {},
+        {"max_step_fraction": 0.9},
+        {"equilibrate_enable": False},
+        {"max_step_fraction": 0.8, "equilibrate_enable": False},
+    )
 
     def __init__(self, means: np.ndarray, prior: np.ndarray) -> None:
         import cvxpy as cp  # imported here: the exact solver and the bound math never need it
