@@ -27,7 +27,7 @@ from . import bounds
 from ._sums import sum_with_error
 from ._validate import check_choice, check_delta, check_nonnegative, check_positive_int
 from .certificate import Certificate, guarantee_sentence
-from .costs import CostMatrix, as_cost_matrix
+from .costs import CostMatrix, as_cost_matrix, matrix_sha256
 from .errors import InvalidInputError
 from .posterior import OBJECTIVES, SOLVERS, XI_CHOICES, PosteriorResult, optimize_posterior
 from .provenance import environment_info, utc_now
@@ -113,7 +113,9 @@ def _per_policy(matrix: CostMatrix, delta: float) -> dict[str, Any] | None:
     }
 
 
-def diagnostics(matrix: CostMatrix, posterior_q: np.ndarray, prior: np.ndarray) -> dict[str, Any]:
+def diagnostics(
+    matrix: CostMatrix, posterior_q: np.ndarray, prior: np.ndarray, *, bound: float | None = None
+) -> dict[str, Any]:
     """Why a bound is what it is: effective sizes, duplicate policies, uninformative envs."""
     costs = np.asarray(matrix.costs)
     distinct_rows = int(np.unique(costs, axis=0).shape[0])
@@ -121,6 +123,8 @@ def diagnostics(matrix: CostMatrix, posterior_q: np.ndarray, prior: np.ndarray) 
     eff_post = float(1.0 / np.dot(posterior_q, posterior_q))
     eff_prior = float(1.0 / np.dot(prior, prior))
     warnings: list[str] = []
+    if bound is not None and bound >= 1.0:
+        warnings.append("the bound is vacuous (B ≥ 1): more real environments are needed")
     if matrix.m > 1 and eff_prior < 2.0:
         warnings.append(
             f"the prior is nearly degenerate (effective number of policies {eff_prior:.3g})"
@@ -310,6 +314,7 @@ def certify(
     if matrix.m == 1:
         return _certify_single(matrix, prior, delta, validation_costs, validation_trials, common)
     prior_vec = _prior(prior, matrix.m)
+    common["inputs"].setdefault("prior", {})["content_sha256"] = matrix_sha256(prior_vec)
     result = optimize_posterior(
         matrix,
         prior=prior_vec,
@@ -352,7 +357,7 @@ def certify(
         prior=tuple(prior_vec.tolist()),
         bounds=pac_bounds,
         solver=_solver_info(result),
-        diagnostics=diagnostics(matrix, q, prior_vec),
+        diagnostics=diagnostics(matrix, q, prior_vec, bound=bound),
         occam=occam,
         per_policy=_per_policy(matrix, delta),
         validation=_validation(validation_costs, validation_trials, q, bound, delta),
