@@ -115,6 +115,7 @@ def _headline(d: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _numbers(d: Mapping[str, Any]) -> list[dict[str, Any]]:
+    sampled = d["sampled"] is not None
     rows: list[dict[str, Any]] = [
         {"label": "Certified bound", "symbol": "B", "value": num(d["bound"], "bound", "up")},
     ]
@@ -127,10 +128,18 @@ def _numbers(d: Mapping[str, Any]) -> list[dict[str, Any]]:
             }
         )
     rows += [
-        {"label": "Empirical cost", "symbol": "Ĉ", "value": num(d["emp_cost"], "emp_cost")},
+        {
+            "label": "Empirical cost" + (" (estimate from the samples)" if sampled else ""),
+            "symbol": "Ĉ",
+            "value": num(d["emp_cost"], "emp_cost"),
+        },
         {"label": "KL divergence", "symbol": "KL(q‖q0)", "value": num(d["kl"], "kl")},
         {"label": "Real environments", "symbol": "N", "value": num(d["n_envs"], "n_envs")},
-        {"label": "Policies", "symbol": "m", "value": num(d["m"], "m")},
+        {
+            "label": "Mixture components of the posterior" if sampled else "Policies",
+            "symbol": "m",
+            "value": num(d["m"], "m"),
+        },
         {
             "label": "Confidence parameter",
             "symbol": "δ",
@@ -147,10 +156,18 @@ def _numbers(d: Mapping[str, Any]) -> list[dict[str, Any]]:
         )
     if d["sampled"]:
         s = d["sampled"]
+        if "n_sampled_policies" in s:
+            rows.append(
+                {
+                    "label": "Sampled policies",
+                    "symbol": "L",
+                    "value": num(s["n_sampled_policies"], "sampled.n_sampled_policies"),
+                }
+            )
         rows += [
             {
-                "label": "Sampled policies",
-                "symbol": "L",
+                "label": "Samples behind the estimate of Ĉ",
+                "symbol": "L·N" if s.get("per_env_draws") else "L",
                 "value": num(s["n_samples"], "sampled.n_samples"),
             },
             {
@@ -459,7 +476,7 @@ def _diagnostics(d: Mapping[str, Any]) -> dict[str, Any]:
         "effective_prior_policies": "Effective number of policies of the prior (1/Σq0²)",
         "distinct_rows": "Policies that behave differently (distinct rows of C)",
         "identical_env_fraction": "Environments on which every policy has the same cost",
-        "n_samples": "Sampled policies",
+        "n_samples": "Samples behind the estimate of Ĉ",
     }
     rows = [
         {"label": label, "value": num(diag[key], f"diagnostics.{key}")}

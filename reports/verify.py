@@ -201,9 +201,10 @@ def consistency_checks(d: Mapping[str, Any], tolerance: float = TOLERANCE) -> li
     checks: list[Check] = []
     m, n, q = d["m"], d["n_envs"], d["q"]
     sampled = d["sampled"]
-    lengths_ok = len(q) == m and len(d["policy_names"]) == m
+    # a sampled posterior lists its sampled policies' names, q/q0 are its mixture weights
+    lengths_ok = len(q) == m and len(d["prior"]) == m
     if sampled is None:
-        lengths_ok = lengths_ok and len(d["prior"]) == m
+        lengths_ok = lengths_ok and len(d["policy_names"]) == m
     checks.append(
         Check(
             "lengths",
@@ -249,8 +250,11 @@ def consistency_checks(d: Mapping[str, Any], tolerance: float = TOLERANCE) -> li
             else f"certificate says {d['guarantee']!r}, expected {expected!r}",
         )
     )
-    groups = [_bound_entry_checks, _certified_checks, _per_policy_checks, _validation_checks]
+    groups = [_prior_hash_checks, _bound_entry_checks, _certified_checks, _per_policy_checks]
+    groups.append(_validation_checks)
     groups.append(_baseline_checks)
+    if sampled is not None and m > 1:
+        groups.append(_mixture_checks)
     if sampled is None and m > 1:
         groups.append(_occam_checks)
         if kind != "occam":
@@ -263,6 +267,30 @@ def consistency_checks(d: Mapping[str, Any], tolerance: float = TOLERANCE) -> li
             name = group.__name__.strip("_").removesuffix("_checks").replace("_", " ")
             checks.append(Check(name, False, f"cannot be recomputed: {exc}"))
     return checks
+
+
+def _mixture_checks(d: Mapping[str, Any], tolerance: float) -> list[Check]:
+    """A sampled posterior's mixture weights: the stated KL covers KL(q‖q0)."""
+    from pac_certify import bounds
+
+    needed = float(bounds.kl_categorical(d["q"], d["prior"]))
+    ok = d["kl"] is None or needed <= d["kl"] + tolerance
+    return [Check("kl", ok, f"stated KL {d['kl']!r} ≥ KL(q‖q0) = {needed!r} of the mixture")]
+
+
+def _prior_hash_checks(d: Mapping[str, Any], tolerance: float) -> list[Check]:
+    """The recorded prior q0 is the one whose content hash the certificate records."""
+    import numpy as np
+
+    from pac_certify.costs import matrix_sha256
+
+    entry = d["inputs"].get("prior")
+    if not isinstance(entry, Mapping) or "content_sha256" not in entry or not d["prior"]:
+        return []
+    found = matrix_sha256(np.asarray(d["prior"], dtype=np.float64))
+    same = found == entry["content_sha256"]
+    detail = "matches" if same else f"differs from {entry['content_sha256']}"
+    return [Check("prior content", same, f"content SHA-256 of q0 {found[:16]}… {detail}")]
 
 
 def _posterior_checks(d: Mapping[str, Any], tolerance: float) -> list[Check]:
@@ -622,12 +650,9 @@ def _input_checks(d: Mapping[str, Any], folder: Path) -> tuple[list[Check], dict
                 "validation evidence is recorded but no validation input file: cannot re-check it",
             )
         )
-    if (
-        d["sampled"] is None
-        and d["m"] > 1
-        and "prior" not in d["inputs"]
-        and len(set(d["prior"])) > 1
-    ):
+    prior_entry = d["inputs"].get("prior")
+    prior_file = isinstance(prior_entry, Mapping) and "path" in prior_entry
+    if d["sampled"] is None and d["m"] > 1 and not prior_file and len(set(d["prior"])) > 1:
         checks.append(
             Check(
                 "input prior",
@@ -680,6 +705,7 @@ def _recompute(d: Mapping[str, Any], files: Mapping[str, Path]) -> tuple[Certifi
         "created": d["created"],
     }
     if d["sampled"] is not None:
+        mixture = {"q": d["q"], "prior": d["prior"]} if len(d["q"]) > 1 else {}
         cert = certify_sampled(
             matrix,
             kl=d["kl"],
@@ -687,7 +713,9 @@ def _recompute(d: Mapping[str, Any], files: Mapping[str, Path]) -> tuple[Certifi
             delta_prime=settings["delta_prime"],
             kind=settings.get("kind", d["objective"]),
             xi=settings.get("xi", d["xi"]),
+            per_env_draws=settings.get("per_env_draws", False),
             validation_costs=held,
+            **mixture,
             inputs=d["inputs"],
             **common,
         )
@@ -748,6 +776,16 @@ def verify_certificate(
             else:
                 checks += content_checks
                 fresh = cert.to_dict()
+                for key, entry in data["inputs"].items():
+                    again = fresh["inputs"].get(key)
+                    if isinstance(entry, Mapping) and "content_sha256" in entry:
+                        same = (
+                            isinstance(again, Mapping)
+                            and again.get("content_sha256") == (entry["content_sha256"])
+                        )
+                        checks.append(Check(f"content {key} recomputed", same,
+                                            "content SHA-256 of what certify read "
+                                            + ("matches" if same else "differs")))  # fmt: skip
                 for key in data:
                     if key not in NOT_COMPARED:
                         checks.append(_compare_field(key, data[key], fresh.get(key), tolerance))

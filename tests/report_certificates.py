@@ -85,6 +85,12 @@ def make(kind: str, *, figures: list | None = None):
             validation_costs=bernoulli_costs(rng, [0.1] * 20, 50),
             created=CREATED,
         )
+    if kind == "sampled-mixture":  # a mixture of 3 prior components, one draw per entry
+        sampled = bernoulli_costs(np.random.default_rng(8), [0.1] * 20, 100)
+        return certify_sampled(
+            sampled, kl=2.0, delta=0.009, delta_prime=0.001, per_env_draws=True,
+            q=[0.5, 0.3, 0.2], prior=[1 / 3] * 3, created=CREATED,
+        )  # fmt: skip
     if kind == "family":
         return certify(c, family=("pac-bayes", "occam"), delta=0.02, created=CREATED)
     if kind == "trials":
@@ -123,6 +129,7 @@ KINDS = (
     "single-graded",
     "graded",
     "sampled",
+    "sampled-mixture",
     "family",
     "trials",
     "vacuous",

@@ -184,8 +184,8 @@ def test_in_memory_certificate_needs_numbers_only(run_cli, tmp_path):
     assert "verified (numbers only)" in proc.stdout
 
 
-@pytest.mark.parametrize("kind", ["multi", "single", "sampled", "family", "trials", "comparisons",
-                                  "graded", "vacuous"])  # fmt: skip
+@pytest.mark.parametrize("kind", ["multi", "single", "sampled", "sampled-mixture", "family",
+                                  "trials", "comparisons", "graded", "vacuous"])  # fmt: skip
 def test_numbers_only_passes_on_real_certificates_and_catches_edits(kind, tmp_path):
     cert = rc.cached(kind)
     path = tmp_path / "certificate.json"
@@ -226,3 +226,15 @@ def test_sampled_certificate_with_input_files_verifies(tmp_path):
     raw[-3] ^= 0x01
     path.write_bytes(bytes(raw))
     assert not verify_certificate(tmp_path / "certificate.json").ok
+
+
+def test_numbers_only_catches_an_edited_prior(tmp_path):
+    data = rc.cached("multi").to_dict()
+    data["prior"][0] += 1e-3
+    data["prior"][1] -= 1e-3  # still a distribution, but not the q0 the certificate hashed
+    path = tmp_path / "certificate.json"
+    path.write_text(json.dumps(data))
+    report = verify_certificate(path, numbers_only=True)
+    failed = {c.name for c in report.failures}
+    assert "prior content" in failed
+    assert "kl" in failed  # KL(q‖q0) no longer matches either
