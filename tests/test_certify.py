@@ -168,6 +168,8 @@ def test_vacuous_certificate_says_so():
     assert cert.vacuous
     assert cert.bound == 1.0
     assert "vacuous" in cert.guarantee
+    assert any("vacuous" in w for w in cert.diagnostics["warnings"])
+    assert len(cert.inputs["prior"]["content_sha256"]) == 64
 
 
 def test_bound_vs_n_curve_is_decreasing_on_average(costs):
