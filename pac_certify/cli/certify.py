@@ -8,8 +8,8 @@ import shlex
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
+from ._documents import write_documents
 from ._output import emit_json, fmt, fmt_directed, percent_floor
 
 
@@ -134,28 +134,6 @@ def certify_file(
     if written:
         print(f"wrote {', '.join(str(p) for p in written)}")
     return 0
-
-
-def write_documents(cert: Any, out_dir: Path) -> list[Path]:
-    """Write ``certificate.json`` into ``out_dir``, and ``certificate.html``/``.md`` (with the
-    Markdown's plot files) when the ``report`` extra is installed; otherwise say on stderr how
-    to get them. Every file is written atomically."""
-    from .._files import write_text_atomic
-
-    out_dir.mkdir(parents=True, exist_ok=True)
-    written = [write_text_atomic(out_dir / "certificate.json", cert.to_json() + "\n")]
-    try:
-        from reports.rendering import render  # needs jinja2 and matplotlib
-    except ImportError as exc:
-        missing = getattr(exc, "name", None) or "jinja2/matplotlib"
-        print(
-            f"pac-certify: certificate.html and certificate.md not written ({missing} is not "
-            "installed): pip install 'pac-certify[report]'",
-            file=sys.stderr,
-        )
-        return written
-    paths = render(cert, out_dir, formats=("html", "md"))
-    return [*written, paths["html"], paths["md"]]
 
 
 def summary(cert, elapsed: float | None = None) -> str:

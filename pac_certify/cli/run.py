@@ -12,9 +12,11 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 from ..errors import InvalidInputError
+from ._documents import render_documents
 from ._output import emit_json, fmt
 
 
@@ -165,8 +167,9 @@ def run(args: argparse.Namespace) -> int:
     finally:
         progress.close()
         store.close()
+    documents = render_documents(result.certificate, Path(args.out))
     elapsed = time.perf_counter() - start
-    summary = result.summary() | {"elapsed": elapsed}
+    summary = result.summary() | {"elapsed": elapsed, "documents": [str(p) for p in documents]}
     if args.json:
         emit_json(summary)
         return 0
@@ -175,7 +178,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _print_summary(s: dict[str, Any]) -> None:
-    print(f"run folder:     {s['run_dir']}  (certificate.json, costs.npy, result.json)")
+    docs = ", ".join(Path(p).name for p in s.get("documents", []))
+    print(
+        f"run folder:     {s['run_dir']}  (certificate.json, costs.npy, result.json"
+        + (f", {docs})" if docs else ")")
+    )
     print(
         f"bound:          B = {fmt(s['bound'], 4)}  ({s['bound_kind']}, δ = {fmt(s['delta'])}, "
         f"N = {s['n_envs']}, m = {s['m']})"
