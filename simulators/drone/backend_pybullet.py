@@ -1,0 +1,394 @@
+"""The PyBullet backend: the reference that the analytic backend is checked against.
+
+World. One PyBullet ``DIRECT`` client per process, created lazily and reused: each
+environment starts with ``resetSimulation`` (which frees every body and shape, so nothing
+leaks; ``removeBody`` + ``removeCollisionShape`` would leak ~0.1 MB per environment). Then:
+
+- the tunnel: four static boxes (walls, floor, ceiling), rendered and collidable;
+- each obstacle: a ``GEOM_CYLINDER`` collision shape of radius r (exact, Bullet's primitive)
+  and a visual mesh, the regular ``n_facets``-gon prism circumscribing it, both cut to the
+  part of the axis inside the reachable/visible region (``DroneWorld.visible_y_range``);
+- the collision shapes in static compound bodies of ≤ 16 children each (PyBullet silently
+  drops further children), transparent so that they are not rendered.
+
+Sensing. ``getCameraImage`` with the TinyRenderer (50×50, 130° field of view, near plane
+0.05 m, far plane ``max_depth``) renders the scene; its segmentation mask says which body
+each pixel sees. TinyRenderer samples pixels at their corners (see ``camera``), which the
+camera model reproduces. Its float32 depth buffer is accurate to ~1e-4 m only, and a policy's
+argmax could flip on such differences, so the depth fed to the policy is refined: the ray of
+each pixel (unprojected from PyBullet's own view and projection matrices) is intersected, in
+float64, with the body the mask names, using the pose PyBullet reports for it
+(Cyrus–Beck clipping against the prism's faces; a plane for the tunnel). Visibility and
+occlusion therefore come from PyBullet's rasteriser; only the depth value is refined. Where
+the named body turns out not to be hit (a pixel within float32 rounding of a silhouette), the
+ray is intersected with every body. ``render_raw`` returns TinyRenderer's own linearised
+depth, which tests compare with the analytic backend (≤ 1e-3 m).
+
+Why not ``rayTestBatch``: 2,500 rays against primitive cylinders run ~1.2 rollouts/s, its
+hits lie up to ~1 mm outside the surface and ~0.05 % of grazing rays report false hits.
+
+Collisions. ``getClosestPoints`` between the compound body and a capsule (radius ρ) around
+each segment of the executed primitive's waypoint polyline: the swept sphere, as in the
+analytic backend. A first query with one capsule around the whole primitive (radius ρ plus
+the polyline's deviation from its chord, plus 1 mm) skips primitives that touch nothing.
+Bullet's distances agree with the closed form to ~1e-6 m.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Any
+
+import numpy as np
+
+from simulators.base import MissingDependencyError
+
+from .camera import pixel_coordinates
+from .envs import Obstacles
+from .primitives import PrimitiveLibrary
+from .world import DroneWorld
+
+__all__ = ["NEAR_PLANE", "PyBulletSimulator", "import_pybullet"]
+
+#: TinyRenderer's near plane (m). Safe while every surface is farther than
+#: NEAR_PLANE·√(1 + 2 tan²(fov/2)) from the camera, which ``DroneTask`` checks.
+NEAR_PLANE = 0.05
+_QUERY_SLACK = 0.05  # getClosestPoints reports pairs closer than this; we test distance < 0
+_BROAD_MARGIN = 1e-3
+_WALL_THICKNESS = 1.0
+_MAX_CHILDREN = 16  # PyBullet's limit on the children of one compound shape
+
+
+def import_pybullet() -> Any:
+    """The ``pybullet`` module, or a ``MissingDependencyError`` naming the extra."""
+    try:
+        import pybullet
+    except ImportError as exc:
+        raise MissingDependencyError(
+            "the drone task's pybullet backend needs pybullet, which is not installed: "
+            "pip install 'pac-certify[sim]'"
+        ) from exc
+    return pybullet
+
+
+def _quaternion_z_to(direction: np.ndarray) -> list[float]:
+    """Unit quaternion (x, y, z, w) rotating +z onto ``direction`` (never antiparallel here)."""
+    d = direction / math.sqrt(float(direction @ direction))
+    axis = np.cross([0.0, 0.0, 1.0], d)
+    q = np.array([axis[0], axis[1], axis[2], 1.0 + d[2]])
+    return (q / math.sqrt(float(q @ q))).tolist()
+
+
+class PyBulletSimulator:
+    """Owns the process' PyBullet client and builds one environment at a time."""
+
+    def __init__(self, world: DroneWorld, library: PrimitiveLibrary) -> None:
+        self.pb = import_pybullet()
+        self.world = world
+        self.library = library
+        self._client: int | None = None
+        self._pid: int | None = None
+
+    # ------------------------------------------------------------------ client
+
+    def _connect(self) -> int:
+        if self._client is None or self._pid != os.getpid():
+            self._client = self.pb.connect(self.pb.DIRECT)
+            self._pid = os.getpid()
+        return self._client
+
+    def close(self) -> None:
+        if self._client is not None and self._pid == os.getpid():
+            try:
+                self.pb.disconnect(physicsClientId=self._client)
+            except self.pb.error:  # already gone
+                pass
+        self._client = None
+        self._pid = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state.update(pb=None, _client=None, _pid=None)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self.pb = import_pybullet()
+
+    def scenes(self, obstacles: Obstacles) -> PyBulletScene:
+        """Reset the client and build ``obstacles``; the previous scene becomes invalid."""
+        client = self._connect()
+        self.pb.resetSimulation(physicsClientId=client)
+        return PyBulletScene(self, client, obstacles)
+
+
+class PyBulletScene:
+    """One environment inside the simulator's client (valid until the next ``scenes``)."""
+
+    def __init__(self, sim: PyBulletSimulator, client: int, obstacles: Obstacles) -> None:
+        pb, world = sim.pb, sim.world
+        self.pb, self.world, self.library, self.client = pb, world, sim.library, client
+        kw = {"physicsClientId": client}
+        hw, height = world.tunnel_half_width, world.tunnel_height
+        y_lo, y_hi = world.visible_y_range
+        y_mid, half_len = (y_lo + y_hi) / 2.0, (y_hi - y_lo) / 2.0 + 1.0
+        t = _WALL_THICKNESS / 2.0
+        # the tunnel: (centre, half extents, inward normal, offset n·p = offset on the plane)
+        boxes = [
+            ([hw + t, y_mid, height / 2], [t, half_len, height / 2 + 2 * t]),
+            ([-hw - t, y_mid, height / 2], [t, half_len, height / 2 + 2 * t]),
+            ([0.0, y_mid, -t], [hw + 2 * t, half_len, t]),
+            ([0.0, y_mid, height + t], [hw + 2 * t, half_len, t]),
+        ]
+        planes = [((-1.0, 0.0, 0.0), -hw), ((1.0, 0.0, 0.0), -hw), ((0, 0, 1.0), 0.0)]
+        planes.append(((0.0, 0.0, -1.0), -height))
+        # body id -> ("plane", normal, offset) | ("prism", index)
+        self.kind: dict[int, tuple] = {}
+        for (centre, half), (normal, offset) in zip(boxes, planes, strict=True):
+            vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, **kw)
+            body = pb.createMultiBody(0, -1, vis, basePosition=centre, **kw)
+            self.kind[body] = ("plane", np.array(normal, float), offset)
+        n_f = world.n_facets
+        prism_vertices, prism_indices = _prism_mesh(n_f)
+        types, radii, lengths, halves, frame_pos, frame_orn = [], [], [], [], [], []
+        self.prism_index: list[int] = []
+        a_lo, a_hi = obstacles.segment_ends()
+        for k in np.flatnonzero(obstacles.present):
+            r = float(obstacles.radius[k])
+            big_r = world.circumscribed_radius(r)
+            length = float(obstacles.s_hi[k] - obstacles.s_lo[k])
+            mid = ((a_lo[k] + a_hi[k]) / 2.0).tolist()
+            quat = obstacles.quaternion[k].tolist()
+            verts = (prism_vertices * [big_r, big_r, length]).tolist()
+            vis = pb.createVisualShape(
+                pb.GEOM_MESH, vertices=verts, indices=prism_indices, **kw
+            )
+            body = pb.createMultiBody(0, -1, vis, basePosition=mid, baseOrientation=quat, **kw)
+            self.kind[body] = ("prism", int(k), r)
+            types.append(pb.GEOM_CYLINDER)
+            radii.append(r)
+            lengths.append(length)
+            halves.append([0.0, 0.0, 0.0])
+            frame_pos.append(mid)
+            frame_orn.append(quat)
+        for centre, half in boxes:
+            types.append(pb.GEOM_BOX)
+            radii.append(0.0)
+            lengths.append(0.0)
+            halves.append(half)
+            frame_pos.append(centre)
+            frame_orn.append([0.0, 0.0, 0.0, 1.0])
+        # createCollisionShapeArray silently drops children beyond the 16th: chunk
+        self.solids = []
+        for lo in range(0, len(types), _MAX_CHILDREN):
+            part = slice(lo, lo + _MAX_CHILDREN)
+            shape = pb.createCollisionShapeArray(
+                shapeTypes=types[part],
+                radii=radii[part],
+                lengths=lengths[part],
+                halfExtents=halves[part],
+                collisionFramePositions=frame_pos[part],
+                collisionFrameOrientations=frame_orn[part],
+                **kw,
+            )
+            solid = pb.createMultiBody(0, shape, -1, **kw)
+            pb.changeVisualShape(solid, -1, rgbaColor=[0, 0, 0, 0], **kw)
+            self.solids.append(solid)
+        self._capsules: dict[float, int] = {}
+        self._body_table()
+        fov = world.fov_deg
+        self.projection = pb.computeProjectionMatrixFOV(fov, 1.0, NEAR_PLANE, world.max_depth)
+
+    # ------------------------------------------------------------------ body table
+
+    def _body_table(self) -> None:
+        """Per body id: pose from PyBullet, for the float64 depth refinement."""
+        pb, kw = self.pb, {"physicsClientId": self.client}
+        n_ids = max(self.kind) + 2
+        self.is_prism = np.zeros(n_ids + 1, dtype=bool)
+        self.is_plane = np.zeros(n_ids + 1, dtype=bool)
+        self.pos = np.zeros((n_ids + 1, 3))
+        self.rot = np.tile(np.eye(3), (n_ids + 1, 1, 1))
+        self.apothem = np.ones(n_ids + 1)
+        self.normal = np.zeros((n_ids + 1, 3))
+        self.offset = np.zeros(n_ids + 1)
+        for body, info in self.kind.items():
+            if info[0] == "plane":
+                self.is_plane[body] = True
+                self.normal[body] = info[1]
+                self.offset[body] = info[2]
+            else:
+                pos, orn = pb.getBasePositionAndOrientation(body, **kw)
+                self.is_prism[body] = True
+                self.pos[body] = pos
+                self.rot[body] = np.array(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
+                self.apothem[body] = info[2]
+        self.bodies = np.array(sorted(self.kind), dtype=np.intp)
+
+    # ------------------------------------------------------------------ sensing
+
+    def _camera(self, eye: np.ndarray) -> tuple[list[float], np.ndarray, np.ndarray]:
+        """View matrix and the rays (H·W, 3) of TinyRenderer's pixel samples, from PyBullet's
+        own matrices (column-major 4×4), unprojected in float64."""
+        pb = self.pb
+        target = eye + np.array([0.0, 1.0, 0.0])
+        view = pb.computeViewMatrix(eye.tolist(), target.tolist(), [0.0, 0.0, 1.0])
+        m_view = np.array(view, dtype=np.float64).reshape(4, 4).T
+        m_proj = np.array(self.projection, dtype=np.float64).reshape(4, 4).T
+        inv = np.linalg.inv(m_proj @ m_view)
+        u, v = pixel_coordinates(self.world)
+        uu, vv = np.meshgrid(u, v)
+        ndc = np.stack([uu.ravel(), vv.ravel(), np.ones(uu.size), np.ones(uu.size)], axis=1)
+        far = ndc @ inv.T
+        far = far[:, :3] / far[:, 3:4]
+        forward = -m_view[2, :3]  # the camera looks along −z of its view frame
+        direction = far - eye
+        direction = direction / (direction @ forward)[:, None]  # unit depth per unit parameter
+        return view, direction, forward
+
+    def _render(self, eye: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """TinyRenderer's z-buffer (H·W,), segmentation (H·W,) and pixel rays (H·W, 3)."""
+        pb, n = self.pb, self.world.image_size
+        view, direction, _ = self._camera(eye)
+        _, _, _, zbuf, seg = pb.getCameraImage(
+            n,
+            n,
+            view,
+            self.projection,
+            renderer=pb.ER_TINY_RENDERER,
+            physicsClientId=self.client,
+        )
+        zbuf = np.asarray(zbuf, dtype=np.float64).reshape(-1)
+        return zbuf, np.asarray(seg, dtype=np.intp).reshape(-1), direction
+
+    def render_raw(self, eye: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """TinyRenderer's own linearised depth (H, W), clipped at ``max_depth``, and its
+        segmentation mask (H, W) (body ids, −1 for background) seen from ``eye``."""
+        n = self.world.image_size
+        zbuf, seg, _ = self._render(np.asarray(eye, dtype=np.float64))
+        near, far = NEAR_PLANE, self.world.max_depth
+        depth = far * near / (far - (far - near) * zbuf)
+        return np.minimum(depth, far).reshape(n, n), seg.reshape(n, n)
+
+    def _refine(self, eye: np.ndarray, direction: np.ndarray, seg: np.ndarray) -> np.ndarray:
+        """Float64 depth of each pixel's ray on the body ``seg`` names (−1: background)."""
+        far = self.world.max_depth
+        body = np.where(seg >= 0, seg, len(self.is_prism) - 1)  # last row: "nothing"
+        depth = self._depth_on(body, eye, direction)
+        seen = seg >= 0
+        lost = seen & ~np.isfinite(depth)
+        if lost.any():  # a silhouette pixel within rounding: try every body
+            rays = direction[lost]
+            cand = [self._depth_on(np.full(len(rays), b), eye, rays) for b in self.bodies]
+            depth[lost] = np.min(cand, axis=0)
+        depth = np.where(seen, depth, far)
+        return np.minimum(depth, far)
+
+    def _depth_on(self, body: np.ndarray, eye: np.ndarray, direction: np.ndarray) -> np.ndarray:
+        """Ray parameter (= depth) where each ray meets body ``body[i]``; +inf if it misses."""
+        n_f = self.world.n_facets
+        out = np.full(body.shape, np.inf)
+        plane = self.is_plane[body]
+        if plane.any():
+            nrm, off = self.normal[body[plane]], self.offset[body[plane]]
+            d_n = np.einsum("ij,ij->i", direction[plane], nrm)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = (off - nrm @ eye) / d_n
+            out[plane] = np.where((d_n < 0) & (t > 0), t, np.inf)
+        prism = self.is_prism[body]
+        if prism.any():
+            b = body[prism]
+            rot = self.rot[b]  # columns: body axes in the world frame
+            rel = eye[None, :] - self.pos[b]
+            o_loc = np.einsum("kji,kj->ki", rot, rel)  # Rᵀ (eye − p)
+            d_loc = np.einsum("kji,kj->ki", rot, direction[prism])
+            angles = 2.0 * math.pi * np.arange(n_f) / n_f
+            nx, ny = np.cos(angles), np.sin(angles)
+            n_o = o_loc[:, 0:1] * nx + o_loc[:, 1:2] * ny  # (k, faces)
+            n_d = d_loc[:, 0:1] * nx + d_loc[:, 1:2] * ny
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t_face = (self.apothem[b][:, None] - n_o) / n_d
+            entering = n_d < 0
+            leaving = n_d > 0
+            outside = n_o > self.apothem[b][:, None]
+            t_in = np.where(entering, t_face, -np.inf).max(axis=1)
+            t_out = np.where(leaving, t_face, np.inf).min(axis=1)
+            # parallel faces the ray lies outside of can never be entered
+            blocked = (~entering & ~leaving & outside).any(axis=1)
+            hit = (t_in <= t_out) & (t_in > 0) & ~blocked
+            out[prism] = np.where(hit, t_in, np.inf)
+        return out
+
+    def sense(self, env_index: np.ndarray, position: np.ndarray) -> np.ndarray:
+        """Depth images (A, H, W) at ``position`` (A, 3); ``env_index`` must all be 0."""
+        n = self.world.image_size
+        out = np.empty((len(position), n, n))
+        for i, eye in enumerate(np.asarray(position, dtype=np.float64)):
+            _, seg, direction = self._render(eye)
+            out[i] = self._refine(eye, direction, seg).reshape(n, n)
+        return out
+
+    # ------------------------------------------------------------------ collisions
+
+    def _capsule(self, radius: float, height: float) -> int:
+        key = (radius, height)
+        if key not in self._capsules:
+            self._capsules[key] = self.pb.createCollisionShape(
+                self.pb.GEOM_CAPSULE, radius=radius, height=height, physicsClientId=self.client
+            )
+        return self._capsules[key]
+
+    def _touches(self, p0: np.ndarray, p1: np.ndarray, radius: float) -> bool:
+        """Whether the capsule of ``radius`` around [p0, p1] penetrates any obstacle or wall."""
+        seg = p1 - p0
+        length = math.sqrt(float(seg @ seg))
+        shape = self._capsule(radius, length)
+        centre = ((p0 + p1) / 2.0).tolist()
+        orientation = _quaternion_z_to(seg)
+        for solid in self.solids:
+            points = self.pb.getClosestPoints(
+                bodyA=solid,
+                bodyB=-1,
+                distance=_QUERY_SLACK,
+                collisionShapeB=shape,
+                collisionShapePositionB=centre,
+                collisionShapeOrientationB=orientation,
+                physicsClientId=self.client,
+            )
+            if any(pt[8] < 0.0 for pt in points):
+                return True
+        return False
+
+    def collide(
+        self, env_index: np.ndarray, position: np.ndarray, primitive: np.ndarray
+    ) -> np.ndarray:
+        """First colliding waypoint (A,) of each executed primitive, −1 if none."""
+        lib, rho = self.library, self.world.drone_radius
+        out = np.full(len(position), -1, dtype=np.int64)
+        for i, (start, k) in enumerate(zip(np.asarray(position, float), primitive, strict=True)):
+            broad = rho + float(lib.chord_deviation[k]) + _BROAD_MARGIN
+            if not self._touches(start, start + lib.end_offsets[k], broad):
+                continue
+            prev = start
+            for w, point in enumerate(start + lib.waypoints[k]):
+                if self._touches(prev, point, rho):
+                    out[i] = w
+                    break
+                prev = point
+        return out
+
+
+def _prism_mesh(n_facets: int) -> tuple[np.ndarray, list[int]]:
+    """Unit prism: vertices (2n, 3) at angles (2j+1)π/n on the unit circle, z = ±1/2, and
+    counter-clockwise (outward) triangles, so face j+1 has its normal at angle 2π(j+1)/n."""
+    angles = (2.0 * np.arange(n_facets) + 1.0) * math.pi / n_facets
+    ring = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    verts = np.concatenate(
+        [np.c_[ring, np.full(n_facets, -0.5)], np.c_[ring, np.full(n_facets, 0.5)]]
+    )
+    indices: list[int] = []
+    for j in range(n_facets):
+        j2 = (j + 1) % n_facets
+        indices += [j, j2, n_facets + j2, j, n_facets + j2, n_facets + j]
+    return verts, indices
