@@ -6,11 +6,10 @@ tunnel's four planes or with an obstacle's visual shape, the regular ``n_facets`
 circumscribing its collision cylinder (the shape PyBullet renders, so that silhouettes agree
 to rounding error), clipped at ``max_depth``. Rays through the fixed pixel grid are affine in
 the pixel coordinates: d = (t·u_j, 1, t·v_i). So for one obstacle and one image row the
-"hits the circumscribed cylinder in front" test is a quadratic in u_j, and the pixels hit
-form one interval (the set of rays from a point outside a convex body that meet it is a
-convex cone). We solve it per row (50 rows instead of 2,500 pixels), then evaluate the exact
-per-pixel test and the prism face only on the columns of that interval (widened by one
-column against rounding). The per-pixel test, not the interval, decides a hit.
+"hits the circumscribed cylinder in front" test is a quadratic inequality in u_j, and the
+pixels hit form one interval (the rays from a point outside a convex body that meet it form
+a convex cone). We solve it per row (50 rows instead of 2,500 pixels) and evaluate the
+circle entry and the prism face only on the columns of that interval.
 
 Collisions. The drone is a sphere of radius ρ sweeping the polyline through its waypoints:
 segment w collides if it comes closer than ρ to a wall, the floor or the ceiling (a test on
@@ -41,6 +40,7 @@ __all__ = ["AnalyticScenes"]
 
 _ROLLOUT_CHUNK = 96  # rollouts sensed together (bounds memory to a few tens of MB)
 _BROAD_EPS = 1e-9
+_U_SLACK = 1e-9  # widen each row's hit interval by this much against rounding
 
 
 class AnalyticScenes:
@@ -152,12 +152,12 @@ class AnalyticScenes:
         qb = p_coef[:, None] * big_g - cq_ * (a1[:, None] * g1 + a2[:, None] * g2)
         qc = big_g * big_g - cq_ * (g1 * g1 + g2 * g2)
         lo, hi = _hit_interval(qa, qb, qc, p_coef[:, None], big_g)
-        # interval of u → columns (u_j = −1 + 2j/n), one column of slack each side
+        # interval of u → the columns whose u_j = −1 + 2j/n lie in it (rounding slack 1e-9)
         with np.errstate(invalid="ignore", over="ignore"):
-            j_lo = np.ceil((np.maximum(lo, -2.0) + 1.0) * (n / 2.0)) - 1.0
-            j_hi = np.floor((np.minimum(hi, 2.0) + 1.0) * (n / 2.0)) + 1.0
-        j_lo = np.clip(np.nan_to_num(j_lo, nan=0.0), 0, n - 1).astype(np.intp)
-        j_hi = np.clip(np.nan_to_num(j_hi, nan=n - 1.0), -1, n - 1).astype(np.intp)
+            j_lo = np.ceil((np.maximum(lo, -2.0) - _U_SLACK + 1.0) * (n / 2.0))
+            j_hi = np.floor((np.minimum(hi, 2.0) + _U_SLACK + 1.0) * (n / 2.0))
+        j_lo = np.clip(j_lo, 0, n).astype(np.intp)
+        j_hi = np.clip(j_hi, -1, n - 1).astype(np.intp)
         length = np.where(lo <= hi, np.maximum(j_hi - j_lo + 1, 0), 0).ravel()
         row_pair = np.repeat(np.arange(length.size), length)
         offset = np.repeat(np.cumsum(length) - length, length)
@@ -170,13 +170,11 @@ class AnalyticScenes:
         qx, qy = q0x[pair], q0y[pair]
         b = qx * e1 + qy * e2
         a = e1 * e1 + e2 * e2
-        disc = b * b - a * cq[pair]
-        hit = (disc >= 0.0) & (b < 0.0)
-        qx, qy, e1, e2, b, a, disc = (arr[hit] for arr in (qx, qy, e1, e2, b, a, disc))
-        pair, row, col, c = pair[hit], row[hit], col[hit], c[hit]
-        t_circle = (-b - np.sqrt(disc)) / a
+        # inside the interval the ray meets the circumscribed cylinder in front (disc ≥ 0 up
+        # to rounding at the two ends of the interval, hence the clamp)
+        t_circle = (-b - np.sqrt(np.maximum(b * b - a * cq[pair], 0.0))) / a
         t = prism_entry(qx, qy, e1, e2, t_circle, self.apothem[c], self.world.n_facets)
-        ok = np.isfinite(t)
+        ok = np.isfinite(t) & (t > 0.0)
         pixel = (rollout[pair] * n + row) * n + col
         return t[ok], pixel[ok]
 

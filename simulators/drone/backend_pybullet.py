@@ -14,15 +14,18 @@ leaks; ``removeBody`` + ``removeCollisionShape`` would leak ~0.1 MB per environm
 Sensing. ``getCameraImage`` with the TinyRenderer (50×50, 130° field of view, near plane
 0.05 m, far plane ``max_depth``) renders the scene; its segmentation mask says which body
 each pixel sees. TinyRenderer samples pixels at their corners (see ``camera``), which the
-camera model reproduces. Its float32 depth buffer is accurate to ~1e-4 m only, and a policy's
-argmax could flip on such differences, so the depth fed to the policy is refined: the ray of
-each pixel (unprojected from PyBullet's own view and projection matrices) is intersected, in
-float64, with the body the mask names, using the pose PyBullet reports for it
-(Cyrus–Beck clipping against the prism's faces; a plane for the tunnel). Visibility and
-occlusion therefore come from PyBullet's rasteriser; only the depth value is refined. Where
-the named body turns out not to be hit (a pixel within float32 rounding of a silhouette), the
-ray is intersected with every body. ``render_raw`` returns TinyRenderer's own linearised
-depth, which tests compare with the analytic backend (≤ 1e-3 m).
+camera model reproduces. A policy's argmax can flip on tiny input differences, so visibility
+is taken from PyBullet and the depth value is made exact:
+
+- depth: the camera model's ray of the pixel is intersected, in float64, with the body the
+  mask names, at the pose PyBullet reports for it (Cyrus–Beck clipping against the prism's
+  faces, or the tunnel plane). TinyRenderer's own float32 depth (``render_raw``, ~1e-4 m,
+  compared with the analytic backend in the tests) is not used.
+- visibility: trusted except on the pixels where TinyRenderer's float32 rasterisation may
+  decide by rounding (``tinyrenderer.ambiguous_pixels``: samples within rounding of a
+  projected edge, where silhouettes and cracks between triangles are, and samples under
+  triangles it discards as degenerate), a few dozen per image. Those, and any pixel whose
+  named body the exact ray misses, are intersected with every body.
 
 Why not ``rayTestBatch``: 2,500 rays against primitive cylinders run ~1.2 rollouts/s, its
 hits lie up to ~1 mm outside the surface and ~0.05 % of grazing rays report false hits.
@@ -44,9 +47,10 @@ import numpy as np
 
 from simulators.base import MissingDependencyError
 
-from .camera import pixel_coordinates
+from .camera import pixel_coordinates, ray_directions
 from .envs import Obstacles
 from .primitives import PrimitiveLibrary
+from .tinyrenderer import ambiguous_pixels
 from .world import DroneWorld
 
 __all__ = ["NEAR_PLANE", "PyBulletSimulator", "import_pybullet"]
@@ -57,6 +61,7 @@ NEAR_PLANE = 0.05
 _QUERY_SLACK = 0.05  # getClosestPoints reports pairs closer than this; we test distance < 0
 _BROAD_MARGIN = 1e-3
 _WALL_THICKNESS = 1.0
+_PIECE_LENGTH = 2.0  # m, length of the pieces the visual prisms are cut into
 _MAX_CHILDREN = 16  # PyBullet's limit on the children of one compound shape
 
 
@@ -145,12 +150,16 @@ class PyBulletScene:
         planes.append(((0.0, 0.0, -1.0), -height))
         # body id -> ("plane", normal, offset) | ("prism", index)
         self.kind: dict[int, tuple] = {}
+        meshes: list[tuple[int, np.ndarray, np.ndarray]] = []
         for (centre, half), (normal, offset) in zip(boxes, planes, strict=True):
-            vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, **kw)
-            body = pb.createMultiBody(0, -1, vis, basePosition=centre, **kw)
+            verts, faces = _wall_quad(np.array(centre), np.array(half), np.array(normal))
+            vis = pb.createVisualShape(
+                pb.GEOM_MESH, vertices=verts.tolist(), indices=faces.ravel().tolist(), **kw
+            )
+            body = pb.createMultiBody(0, -1, vis, **kw)
             self.kind[body] = ("plane", np.array(normal, float), offset)
+            meshes.append((body, verts, faces))
         n_f = world.n_facets
-        prism_vertices, prism_indices = _prism_mesh(n_f)
         types, radii, lengths, halves, frame_pos, frame_orn = [], [], [], [], [], []
         self.prism_index: list[int] = []
         a_lo, a_hi = obstacles.segment_ends()
@@ -160,12 +169,14 @@ class PyBulletScene:
             length = float(obstacles.s_hi[k] - obstacles.s_lo[k])
             mid = ((a_lo[k] + a_hi[k]) / 2.0).tolist()
             quat = obstacles.quaternion[k].tolist()
-            verts = (prism_vertices * [big_r, big_r, length]).tolist()
+            unit, indices = _prism_mesh(n_f, max(1, math.ceil(length / _PIECE_LENGTH)))
+            verts = unit * [big_r, big_r, length]
             vis = pb.createVisualShape(
-                pb.GEOM_MESH, vertices=verts, indices=prism_indices, **kw
+                pb.GEOM_MESH, vertices=verts.tolist(), indices=indices, **kw
             )
             body = pb.createMultiBody(0, -1, vis, basePosition=mid, baseOrientation=quat, **kw)
             self.kind[body] = ("prism", int(k), r)
+            meshes.append((body, verts, np.asarray(indices, dtype=np.intp).reshape(-1, 3)))
             types.append(pb.GEOM_CYLINDER)
             radii.append(r)
             lengths.append(length)
@@ -196,14 +207,18 @@ class PyBulletScene:
             pb.changeVisualShape(solid, -1, rgbaColor=[0, 0, 0, 0], **kw)
             self.solids.append(solid)
         self._capsules: dict[float, int] = {}
-        self._body_table()
+        self._body_table(meshes)
         fov = world.fov_deg
         self.projection = pb.computeProjectionMatrixFOV(fov, 1.0, NEAR_PLANE, world.max_depth)
+        # the camera model's rays (the same in both backends): exact geometry is computed on
+        # them, TinyRenderer's float32 rays only decide visibility away from ambiguous pixels
+        self.rays = ray_directions(world).reshape(-1, 3)
 
     # ------------------------------------------------------------------ body table
 
-    def _body_table(self) -> None:
-        """Per body id: pose from PyBullet, for the float64 depth refinement."""
+    def _body_table(self, meshes: list[tuple[int, np.ndarray, np.ndarray]]) -> None:
+        """Per body id: pose from PyBullet, for the float64 depth refinement; and every
+        prism triangle in the world frame, to find TinyRenderer's dropped slivers."""
         pb, kw = self.pb, {"physicsClientId": self.client}
         n_ids = max(self.kind) + 2
         self.is_prism = np.zeros(n_ids + 1, dtype=bool)
@@ -225,16 +240,29 @@ class PyBulletScene:
                 self.rot[body] = np.array(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
                 self.apothem[body] = info[2]
         self.bodies = np.array(sorted(self.kind), dtype=np.intp)
+        verts, tris, start = [], [], 0
+        for body, local, faces in meshes:
+            if self.is_plane[body]:  # tunnel quads are built in the world frame
+                verts.append(local)
+            else:
+                verts.append(self.pos[body] + local @ self.rot[body].T)
+            tris.append(faces + start)
+            start += len(local)
+        self.mesh_vertices = np.concatenate(verts) if verts else np.zeros((0, 3))
+        self.mesh_triangles = np.concatenate(tris) if tris else np.zeros((0, 3), np.intp)
 
     # ------------------------------------------------------------------ sensing
 
-    def _camera(self, eye: np.ndarray) -> tuple[list[float], np.ndarray, np.ndarray]:
-        """View matrix and the rays (H·W, 3) of TinyRenderer's pixel samples, from PyBullet's
-        own matrices (column-major 4×4), unprojected in float64."""
-        pb = self.pb
+    def _view(self, eye: np.ndarray) -> list[float]:
         target = eye + np.array([0.0, 1.0, 0.0])
-        view = pb.computeViewMatrix(eye.tolist(), target.tolist(), [0.0, 0.0, 1.0])
-        m_view = np.array(view, dtype=np.float64).reshape(4, 4).T
+        return self.pb.computeViewMatrix(eye.tolist(), target.tolist(), [0.0, 0.0, 1.0])
+
+    def unprojected_rays(self, eye: np.ndarray) -> np.ndarray:
+        """Rays (H·W, 3) of TinyRenderer's pixel samples unprojected from PyBullet's own view
+        and projection matrices (column-major, float32 entries), scaled to unit depth. They
+        agree with the camera model's rays to float32 rounding (a test checks it)."""
+        eye = np.asarray(eye, dtype=np.float64)
+        m_view = np.array(self._view(eye), dtype=np.float64).reshape(4, 4).T
         m_proj = np.array(self.projection, dtype=np.float64).reshape(4, 4).T
         inv = np.linalg.inv(m_proj @ m_view)
         u, v = pixel_coordinates(self.world)
@@ -244,13 +272,13 @@ class PyBulletScene:
         far = far[:, :3] / far[:, 3:4]
         forward = -m_view[2, :3]  # the camera looks along −z of its view frame
         direction = far - eye
-        direction = direction / (direction @ forward)[:, None]  # unit depth per unit parameter
-        return view, direction, forward
+        return direction / (direction @ forward)[:, None]
 
-    def _render(self, eye: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """TinyRenderer's z-buffer (H·W,), segmentation (H·W,) and pixel rays (H·W, 3)."""
+    def _render(self, eye: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
+        """TinyRenderer's z-buffer (H·W,), segmentation (H·W,), pixel rays (H·W, 3), view."""
         pb, n = self.pb, self.world.image_size
-        view, direction, _ = self._camera(eye)
+        view = self._view(eye)
+        direction = self.rays
         _, _, _, zbuf, seg = pb.getCameraImage(
             n,
             n,
@@ -260,29 +288,44 @@ class PyBulletScene:
             physicsClientId=self.client,
         )
         zbuf = np.asarray(zbuf, dtype=np.float64).reshape(-1)
-        return zbuf, np.asarray(seg, dtype=np.intp).reshape(-1), direction
+        return zbuf, np.asarray(seg, dtype=np.intp).reshape(-1), direction, view
 
     def render_raw(self, eye: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """TinyRenderer's own linearised depth (H, W), clipped at ``max_depth``, and its
         segmentation mask (H, W) (body ids, −1 for background) seen from ``eye``."""
         n = self.world.image_size
-        zbuf, seg, _ = self._render(np.asarray(eye, dtype=np.float64))
+        zbuf, seg, _, _ = self._render(np.asarray(eye, dtype=np.float64))
         near, far = NEAR_PLANE, self.world.max_depth
         depth = far * near / (far - (far - near) * zbuf)
         return np.minimum(depth, far).reshape(n, n), seg.reshape(n, n)
 
-    def _refine(self, eye: np.ndarray, direction: np.ndarray, seg: np.ndarray) -> np.ndarray:
+    def _ambiguous(self, view: list[float]) -> np.ndarray:
+        """Pixels whose TinyRenderer visibility may be decided by rounding (``tinyrenderer``)."""
+        m_view = np.array(view, dtype=np.float64).reshape(4, 4).T
+        m_proj = np.array(self.projection, dtype=np.float64).reshape(4, 4).T
+        return ambiguous_pixels(
+            self.mesh_vertices,
+            self.mesh_triangles,
+            m_proj @ m_view,
+            NEAR_PLANE,
+            self.world.image_size,
+        )
+
+    def _refine(
+        self, eye: np.ndarray, direction: np.ndarray, seg: np.ndarray, view: list[float]
+    ) -> np.ndarray:
         """Float64 depth of each pixel's ray on the body ``seg`` names (−1: background)."""
         far = self.world.max_depth
         body = np.where(seg >= 0, seg, len(self.is_prism) - 1)  # last row: "nothing"
         depth = self._depth_on(body, eye, direction)
         seen = seg >= 0
         lost = seen & ~np.isfinite(depth)
-        if lost.any():  # a silhouette pixel within rounding: try every body
+        depth = np.where(seen, depth, np.inf)
+        lost[self._ambiguous(view)] = True
+        if lost.any():  # possibly wrong visibility: intersect the ray with every body
             rays = direction[lost]
             cand = [self._depth_on(np.full(len(rays), b), eye, rays) for b in self.bodies]
             depth[lost] = np.min(cand, axis=0)
-        depth = np.where(seen, depth, far)
         return np.minimum(depth, far)
 
     def _depth_on(self, body: np.ndarray, eye: np.ndarray, direction: np.ndarray) -> np.ndarray:
@@ -325,8 +368,8 @@ class PyBulletScene:
         n = self.world.image_size
         out = np.empty((len(position), n, n))
         for i, eye in enumerate(np.asarray(position, dtype=np.float64)):
-            _, seg, direction = self._render(eye)
-            out[i] = self._refine(eye, direction, seg).reshape(n, n)
+            _, seg, direction, view = self._render(eye)
+            out[i] = self._refine(eye, direction, seg, view).reshape(n, n)
         return out
 
     # ------------------------------------------------------------------ collisions
@@ -379,16 +422,40 @@ class PyBulletScene:
         return out
 
 
-def _prism_mesh(n_facets: int) -> tuple[np.ndarray, list[int]]:
-    """Unit prism: vertices (2n, 3) at angles (2j+1)π/n on the unit circle, z = ±1/2, and
-    counter-clockwise (outward) triangles, so face j+1 has its normal at angle 2π(j+1)/n."""
+def _wall_quad(
+    centre: np.ndarray, half: np.ndarray, inward: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The inner face of a tunnel box as two triangles (world frame), wound to face inward."""
+    axis = int(np.argmax(np.abs(inward)))
+    face = centre + inward * half[axis]  # the box face on the tunnel side
+    u_ax, v_ax = [i for i in range(3) if i != axis]
+    corners = []
+    for su, sv in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+        p = face.copy()
+        p[u_ax] += su * half[u_ax]
+        p[v_ax] += sv * half[v_ax]
+        corners.append(p)
+    verts = np.array(corners)
+    faces = np.array([[0, 1, 2], [0, 2, 3]])
+    normal = np.cross(verts[1] - verts[0], verts[2] - verts[0])
+    if normal @ inward < 0:  # counter-clockwise as seen from inside the tunnel
+        faces = faces[:, ::-1]
+    return verts, faces
+
+
+def _prism_mesh(n_facets: int, n_pieces: int) -> tuple[np.ndarray, list[int]]:
+    """Unit prism cut into ``n_pieces`` along its axis: rings of vertices at angles (2j+1)π/n
+    on the unit circle, z from −1/2 to 1/2, and counter-clockwise (outward) triangles, so face
+    j+1 has its normal at angle 2π(j+1)/n. Short pieces keep the triangles' screen bounding
+    boxes small, which is what TinyRenderer's rasteriser pays for."""
     angles = (2.0 * np.arange(n_facets) + 1.0) * math.pi / n_facets
     ring = np.stack([np.cos(angles), np.sin(angles)], axis=1)
-    verts = np.concatenate(
-        [np.c_[ring, np.full(n_facets, -0.5)], np.c_[ring, np.full(n_facets, 0.5)]]
-    )
+    heights = -0.5 + np.arange(n_pieces + 1) / n_pieces
+    verts = np.concatenate([np.c_[ring, np.full(n_facets, h)] for h in heights])
     indices: list[int] = []
-    for j in range(n_facets):
-        j2 = (j + 1) % n_facets
-        indices += [j, j2, n_facets + j2, j, n_facets + j2, n_facets + j]
+    for piece in range(n_pieces):
+        lo, hi = piece * n_facets, (piece + 1) * n_facets
+        for j in range(n_facets):
+            j2 = (j + 1) % n_facets
+            indices += [lo + j, lo + j2, hi + j2, lo + j, hi + j2, hi + j]
     return verts, indices

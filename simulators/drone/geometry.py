@@ -124,25 +124,31 @@ def prism_entry(
     """
     cos_k, sin_k = _face_tables(n_facets)
     step = 2.0 * math.pi / n_facets
-    px = q0x + t_circle * ex
-    py = q0y + t_circle * ey
-    where = np.arctan2(py, px) / step
-    k0 = np.rint(where)
-    k1 = np.where(where >= k0, k0 + 1.0, k0 - 1.0)
     half_side = apothem * math.tan(math.pi / n_facets)
-    best = np.full(np.shape(px), np.inf)
-    for k in (k0, k1):
-        idx = np.mod(k, n_facets).astype(np.intp)
-        nx, ny = cos_k[idx], sin_k[idx]
-        n_dot_e = nx * ex + ny * ey
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t_face = (apothem - (nx * q0x + ny * q0y)) / n_dot_e
-        fx = q0x + t_face * ex
-        fy = q0y + t_face * ey
-        tangential = nx * fy - ny * fx
-        ok = (n_dot_e < 0.0) & (np.abs(tangential) <= half_side)
-        best = np.where(ok & ((best == np.inf) | (t_face > best)), t_face, best)
-    return best
+    where = np.arctan2(q0y + t_circle * ey, q0x + t_circle * ex) / step
+    k0 = np.rint(where)
+    t = _face_hit(q0x, q0y, ex, ey, k0, cos_k, sin_k, apothem, half_side, n_facets)
+    miss = ~np.isfinite(t)
+    if miss.any():  # within rounding of a vertex the entry may lie on the neighbouring face
+        w, k = where[miss], k0[miss]
+        k1 = np.where(w >= k, k + 1.0, k - 1.0)
+        sub = (q0x[miss], q0y[miss], ex[miss], ey[miss])
+        hs = half_side[miss] if np.ndim(half_side) else half_side
+        ap = apothem[miss] if np.ndim(apothem) else apothem
+        t[miss] = _face_hit(*sub, k1, cos_k, sin_k, ap, hs, n_facets)
+    return t
+
+
+def _face_hit(q0x, q0y, ex, ey, k, cos_k, sin_k, apothem, half_side, n_facets) -> np.ndarray:
+    """t where the ray enters face k of the prism (front-facing and within the face), else inf."""
+    idx = np.mod(k, n_facets).astype(np.intp)
+    nx, ny = cos_k[idx], sin_k[idx]
+    n_dot_e = nx * ex + ny * ey
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_face = (apothem - (nx * q0x + ny * q0y)) / n_dot_e
+    tangential = nx * (q0y + t_face * ey) - ny * (q0x + t_face * ex)
+    ok = (n_dot_e < 0.0) & (np.abs(tangential) <= half_side)
+    return np.where(ok, t_face, np.inf)
 
 
 def ray_prism(

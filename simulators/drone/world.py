@@ -37,7 +37,7 @@ class DroneWorld:
     #: rejection sampling: no obstacle surface within this distance of the start (original code)
     start_clearance: float = 1.25
     #: obstacles are *seen* as regular prisms with this many faces circumscribing the cylinder
-    n_facets: int = 32
+    n_facets: int = 16
     #: depth image side (pixels) and field of view (degrees, horizontal = vertical)
     image_size: int = 50
     fov_deg: float = 130.0
