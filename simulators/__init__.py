@@ -42,7 +42,14 @@ __all__ = [
 ]
 
 # Built-in tasks: (name, lazy entry point, pip extra with its optional dependencies, description)
-_BUILTIN_TASKS: tuple[tuple[str, str, str | None, str], ...] = ()
+_BUILTIN_TASKS: tuple[tuple[str, str, str | None, str], ...] = (
+    (
+        "drone",
+        "simulators.drone:DroneTask",
+        None,
+        "vision-based quadrotor navigation through obstacle fields (paper §V-A)",
+    ),
+)
 
 for _name, _entry, _extra, _description in _BUILTIN_TASKS:
     _register(TaskInfo(_name, _entry, _extra, _description, "builtin"))

@@ -108,8 +108,6 @@ class AnalyticScenes:
 
     def _sense_chunk(self, env_index: np.ndarray, position: np.ndarray) -> np.ndarray:
         world = self.world
-        n = world.image_size
-        n_roll = env_index.size
         # the tunnel: planes x = ±hw (per column) and z = 0, H (per row)
         hw, height = world.tunnel_half_width, world.tunnel_height
         x, z = position[:, 0:1], position[:, 2:3]
@@ -126,9 +124,7 @@ class AnalyticScenes:
             )
         depth = np.minimum(tz[:, :, None], tx[:, None, :])
 
-        rollout, cyl = self._pairs(
-            env_index, lambda r, c: self.y_max[c] > position[r, 1]
-        )
+        rollout, cyl = self._pairs(env_index, lambda r, c: self.y_max[c] > position[r, 1])
         if rollout.size:
             t_hit, pixel = self._prism_hits(rollout, cyl, position)
             np.minimum.at(depth.reshape(-1), pixel, t_hit)
@@ -207,9 +203,7 @@ class AnalyticScenes:
         )
         if rollout.size:
             end = position[rollout] + lib.end_offsets[primitive[rollout]]
-            reach = (
-                self.apothem[cyl] + rho + lib.chord_deviation[primitive[rollout]] + _BROAD_EPS
-            )
+            reach = self.apothem[cyl] + rho + lib.chord_deviation[primitive[rollout]] + _BROAD_EPS
             near = (
                 segment_line_distance(position[rollout], end, self.centre[cyl], self.axis[cyl])
                 < reach

@@ -39,6 +39,7 @@ Bullet's distances agree with the closed form to ~1e-6 m.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 from typing import Any
@@ -105,10 +106,8 @@ class PyBulletSimulator:
 
     def close(self) -> None:
         if self._client is not None and self._pid == os.getpid():
-            try:
+            with contextlib.suppress(self.pb.error):  # already gone
                 self.pb.disconnect(physicsClientId=self._client)
-            except self.pb.error:  # already gone
-                pass
         self._client = None
         self._pid = None
 
@@ -171,9 +170,7 @@ class PyBulletScene:
             quat = obstacles.quaternion[k].tolist()
             unit, indices = _prism_mesh(n_f, max(1, math.ceil(length / _PIECE_LENGTH)))
             verts = unit * [big_r, big_r, length]
-            vis = pb.createVisualShape(
-                pb.GEOM_MESH, vertices=verts.tolist(), indices=indices, **kw
-            )
+            vis = pb.createVisualShape(pb.GEOM_MESH, vertices=verts.tolist(), indices=indices, **kw)
             body = pb.createMultiBody(0, -1, vis, basePosition=mid, baseOrientation=quat, **kw)
             self.kind[body] = ("prism", int(k), r)
             meshes.append((body, verts, np.asarray(indices, dtype=np.intp).reshape(-1, 3)))
@@ -240,6 +237,8 @@ class PyBulletScene:
                 self.rot[body] = np.array(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
                 self.apothem[body] = info[2]
         self.bodies = np.array(sorted(self.kind), dtype=np.intp)
+        angles = 2.0 * math.pi * np.arange(self.world.n_facets) / self.world.n_facets
+        self.face_cos, self.face_sin = np.cos(angles), np.sin(angles)
         verts, tris, start = [], [], 0
         for body, local, faces in meshes:
             if self.is_plane[body]:  # tunnel quads are built in the world frame
@@ -299,7 +298,7 @@ class PyBulletScene:
         depth = far * near / (far - (far - near) * zbuf)
         return np.minimum(depth, far).reshape(n, n), seg.reshape(n, n)
 
-    def _ambiguous(self, view: list[float]) -> np.ndarray:
+    def _ambiguous(self, view: list[float], eye: np.ndarray) -> np.ndarray:
         """Pixels whose TinyRenderer visibility may be decided by rounding (``tinyrenderer``)."""
         m_view = np.array(view, dtype=np.float64).reshape(4, 4).T
         m_proj = np.array(self.projection, dtype=np.float64).reshape(4, 4).T
@@ -307,7 +306,9 @@ class PyBulletScene:
             self.mesh_vertices,
             self.mesh_triangles,
             m_proj @ m_view,
+            eye,
             NEAR_PLANE,
+            self.world.max_depth,
             self.world.image_size,
         )
 
@@ -321,16 +322,16 @@ class PyBulletScene:
         seen = seg >= 0
         lost = seen & ~np.isfinite(depth)
         depth = np.where(seen, depth, np.inf)
-        lost[self._ambiguous(view)] = True
+        lost[self._ambiguous(view, eye)] = True
         if lost.any():  # possibly wrong visibility: intersect the ray with every body
             rays = direction[lost]
-            cand = [self._depth_on(np.full(len(rays), b), eye, rays) for b in self.bodies]
-            depth[lost] = np.min(cand, axis=0)
+            every = np.repeat(self.bodies[None, :], len(rays), axis=0)  # (pixels, bodies)
+            cand = self._depth_on(every.ravel(), eye, np.repeat(rays, len(self.bodies), axis=0))
+            depth[lost] = cand.reshape(every.shape).min(axis=1)
         return np.minimum(depth, far)
 
     def _depth_on(self, body: np.ndarray, eye: np.ndarray, direction: np.ndarray) -> np.ndarray:
         """Ray parameter (= depth) where each ray meets body ``body[i]``; +inf if it misses."""
-        n_f = self.world.n_facets
         out = np.full(body.shape, np.inf)
         plane = self.is_plane[body]
         if plane.any():
@@ -342,23 +343,25 @@ class PyBulletScene:
         prism = self.is_prism[body]
         if prism.any():
             b = body[prism]
-            rot = self.rot[b]  # columns: body axes in the world frame
-            rel = eye[None, :] - self.pos[b]
-            o_loc = np.einsum("kji,kj->ki", rot, rel)  # Rᵀ (eye − p)
-            d_loc = np.einsum("kji,kj->ki", rot, direction[prism])
-            angles = 2.0 * math.pi * np.arange(n_f) / n_f
-            nx, ny = np.cos(angles), np.sin(angles)
-            n_o = o_loc[:, 0:1] * nx + o_loc[:, 1:2] * ny  # (k, faces)
-            n_d = d_loc[:, 0:1] * nx + d_loc[:, 1:2] * ny
+            d = direction[prism]
+            # the ray in the section plane of the body frame: Rᵀ(eye − p) and Rᵀd, (x, y)
+            rel = eye[None, :] - self.pos
+            r0, r1 = self.rot[:, :, 0], self.rot[:, :, 1]
+            ox = (rel[:, 0] * r0[:, 0] + rel[:, 1] * r0[:, 1] + rel[:, 2] * r0[:, 2])[b]
+            oy = (rel[:, 0] * r1[:, 0] + rel[:, 1] * r1[:, 1] + rel[:, 2] * r1[:, 2])[b]
+            ax, ay = self.rot[b, :, 0], self.rot[b, :, 1]
+            dx = d[:, 0] * ax[:, 0] + d[:, 1] * ax[:, 1] + d[:, 2] * ax[:, 2]
+            dy = d[:, 0] * ay[:, 0] + d[:, 1] * ay[:, 1] + d[:, 2] * ay[:, 2]
+            nx, ny = self.face_cos[:, None], self.face_sin[:, None]
+            n_o = nx * ox + ny * oy  # (faces, k): Cyrus–Beck clipping against every face
+            n_d = nx * dx + ny * dy
+            apothem = self.apothem[b]
             with np.errstate(divide="ignore", invalid="ignore"):
-                t_face = (self.apothem[b][:, None] - n_o) / n_d
-            entering = n_d < 0
-            leaving = n_d > 0
-            outside = n_o > self.apothem[b][:, None]
-            t_in = np.where(entering, t_face, -np.inf).max(axis=1)
-            t_out = np.where(leaving, t_face, np.inf).min(axis=1)
-            # parallel faces the ray lies outside of can never be entered
-            blocked = (~entering & ~leaving & outside).any(axis=1)
+                t_face = (apothem - n_o) / n_d
+            t_in = np.where(n_d < 0, t_face, -np.inf).max(axis=0)
+            t_out = np.where(n_d > 0, t_face, np.inf).min(axis=0)
+            # a face parallel to the ray that the ray lies outside of can never be entered
+            blocked = ((n_d == 0) & (n_o > apothem)).any(axis=0)
             hit = (t_in <= t_out) & (t_in > 0) & ~blocked
             out[prism] = np.where(hit, t_in, np.inf)
         return out

@@ -159,9 +159,7 @@ def parse_environment(spec: Mapping[str, Any], world: DroneWorld) -> Obstacles:
     margin = world.clip_margin
     y_lo, y_hi = world.visible_y_range
     half_width = world.tunnel_half_width
-    low = np.stack(
-        [-half_width - circum - margin, np.full(n, y_lo), -circum - margin], axis=-1
-    )
+    low = np.stack([-half_width - circum - margin, np.full(n, y_lo), -circum - margin], axis=-1)
     high = np.stack(
         [
             half_width + circum + margin,

@@ -100,7 +100,14 @@ class DepthPolicy:
         return out
 
     def initial_params(self, seed: int) -> np.ndarray:
-        """PyTorch's default initialisation, U(±1/√fan_in) for weights and biases, seeded."""
+        """He-uniform weights U(±√(6/fan_in)) and zero biases, seeded.
+
+        PyTorch's default U(±1/√fan_in) makes the logits almost independent of the image
+        (their spread over images is ~0.004 against ~0.1 between primitives), so the initial
+        policy flies one fixed primitive and ES perturbations of size σ ≈ 0.03 rarely change
+        a decision. With He scaling the choice already depends on the image, which ES can
+        then shape.
+        """
         rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x6472]))
         fan_in = {
             "conv1": _K1 * _K1,
@@ -110,8 +117,12 @@ class DepthPolicy:
         }
         blocks = []
         for name, shape in self.shapes.items():
-            bound = 1.0 / np.sqrt(fan_in[name.split("_")[0]])
-            blocks.append(rng.uniform(-bound, bound, size=int(np.prod(shape))))
+            size = int(np.prod(shape))
+            if name.endswith("_b"):
+                blocks.append(np.zeros(size))
+            else:
+                bound = np.sqrt(6.0 / fan_in[name.split("_")[0]])
+                blocks.append(rng.uniform(-bound, bound, size=size))
         return np.concatenate(blocks)
 
     # ------------------------------------------------------------------ forward pass

@@ -3,7 +3,8 @@
 Primitive k moves the drone from its current position p to p + (dx, speed·T, dz) with
 dx = offsets[k // 5], dz = offsets[k % 5]. Along the way
 
-    p(t) = p + (dx·s(t), speed·t, dz·s(t)),   s(t) = (σ(g(t − T/2)) − σ(−gT/2)) / (σ(gT/2) − σ(−gT/2)),
+    p(t) = p + (dx·s(t), speed·t, dz·s(t)),
+    s(t) = (σ(g(t − T/2)) − σ(−gT/2)) / (σ(gT/2) − σ(−gT/2)),
 
 σ the logistic function, g = 6.5 (the original code's sigmoid(6.5(t − T/2)), normalised so the
 primitive starts and ends exactly at its end points). Collisions are checked on the polyline

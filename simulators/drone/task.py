@@ -80,9 +80,7 @@ class DroneTask(Task):
         self.drone_radius = float(drone_radius)
         self.world = DroneWorld(horizon=self.horizon, drone_radius=self.drone_radius)
         self.library = build_library(self.world)
-        self.policy = DepthPolicy(
-            self.world.image_size, self.library.size, self.world.max_depth
-        )
+        self.policy = DepthPolicy(self.world.image_size, self.library.size, self.world.max_depth)
         self._simulator = None
         if self.backend == "pybullet":
             from .backend_pybullet import NEAR_PLANE, PyBulletSimulator
@@ -175,7 +173,9 @@ class DroneTask(Task):
             p = params_batch.shape[0]
             k = self.horizon
             return EpisodeBatch(
-                np.zeros((p, 0), np.int64), np.zeros((p, 0, k), np.int64), np.zeros((p, 0, k + 1, 3))
+                np.zeros((p, 0), np.int64),
+                np.zeros((p, 0, k), np.int64),
+                np.zeros((p, 0, k + 1, 3)),
             )
         depth = None
         if record_depth:

@@ -48,7 +48,7 @@ def _clipped_geometry(
     """Edges (E, 2, 4) and candidate sub-triangles (S, 3, 4) after near-plane clipping."""
     corners = clip[triangles]  # (T, 3, 4)
     inside = corners[..., 3] > near
-    count = inside.sum(axis=1)
+    count = inside[:, 0].astype(np.intp) + inside[:, 1] + inside[:, 2]
     edges, tris = [], []
     full = corners[count == 3]
     edges += [full[:, [0, 1]], full[:, [1, 2]], full[:, [2, 0]]]
@@ -77,11 +77,19 @@ def _clipped_geometry(
 
 
 def _flag_boxes(flags: np.ndarray, x0, x1, y0, y1) -> None:
+    """Flag every sample (raster [y, x]) in the boxes [x0, x1] × [y0, y1] (integers)."""
     n = flags.shape[0]
-    for a, b, c, d in zip(x0, x1, y0, y1, strict=True):
-        flags[max(int(c), 0) : min(int(d), n - 1) + 1, max(int(a), 0) : min(int(b), n - 1) + 1] = (
-            True
-        )
+    x0, y0 = np.maximum(x0, 0.0), np.maximum(y0, 0.0)
+    x1, y1 = np.minimum(x1, n - 1.0), np.minimum(y1, n - 1.0)
+    width = np.maximum(x1 - x0 + 1.0, 0.0).astype(np.intp)
+    height = np.maximum(y1 - y0 + 1.0, 0.0).astype(np.intp)
+    size = width * height
+    if not size.sum():
+        return
+    box = np.repeat(np.arange(size.size), size)
+    k = np.arange(box.size) - np.repeat(np.cumsum(size) - size, size)
+    dy, dx = np.divmod(k, width[box])
+    flags[(y0[box] + dy).astype(np.intp), (x0[box] + dx).astype(np.intp)] = True
 
 
 def _flag_edges(flags: np.ndarray, ax, ay, bx, by) -> None:
@@ -113,19 +121,62 @@ def _flag_edges(flags: np.ndarray, ax, ay, bx, by) -> None:
         flags[yi, xi] = True
 
 
+def _cull(
+    clip: np.ndarray,
+    triangles: np.ndarray,
+    vertices: np.ndarray,
+    eye: np.ndarray,
+    near: float,
+    far: float,
+) -> np.ndarray:
+    """Triangles that can matter: not entirely behind the near or beyond the far plane, not
+    entirely outside one side of the view, and front-facing (a silhouette edge is shared
+    with a front-facing triangle) unless nearly edge-on."""
+    corners = clip[triangles.T]  # (3, T, 4): reductions over the 3 corners stay vectorised
+    w, x, y = corners[..., 3], corners[..., 0], corners[..., 1]
+    keep = (w > near).any(axis=0) & (w < far * (1.0 + 1e-3)).any(axis=0)
+    ahead = (w > near).all(axis=0)
+    margin = 1.0 + 1e-3
+    for side in (x - margin * w, -x - margin * w, y - margin * w, -y - margin * w):
+        keep &= ~(ahead & (side > 0).all(axis=0))
+    keep &= _facing(vertices, triangles, eye)
+    return triangles[keep]
+
+
+def _facing(vertices: np.ndarray, triangles: np.ndarray, eye: np.ndarray) -> np.ndarray:
+    """Front-facing or nearly edge-on triangles (counter-clockwise seen from outside)."""
+    a = vertices[triangles[:, 0]].T
+    u = vertices[triangles[:, 1]].T - a
+    v = vertices[triangles[:, 2]].T - a
+    nx, ny, nz = u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]
+    ex, ey, ez = eye[0] - a[0], eye[1] - a[1], eye[2] - a[2]
+    facing = nx * ex + ny * ey + nz * ez
+    scale = np.sqrt((nx * nx + ny * ny + nz * nz) * (ex * ex + ey * ey + ez * ez))
+    return facing > -1e-6 * scale
+
+
 def ambiguous_pixels(
-    vertices: np.ndarray, triangles: np.ndarray, view_projection: np.ndarray, near: float, n: int
+    vertices: np.ndarray,
+    triangles: np.ndarray,
+    view_projection: np.ndarray,
+    eye: np.ndarray,
+    near: float,
+    far: float,
+    n: int,
 ) -> np.ndarray:
     """Flat indices (row-major, image rows top-down as PyBullet returns them) of the pixels
     whose TinyRenderer segmentation may depend on float32 rounding.
 
-    ``vertices`` (V, 3) in the world frame, ``triangles`` (T, 3) vertex indices, and the 4×4
-    row-major product projection · view that PyBullet renders with.
+    ``vertices`` (V, 3) in the world frame, ``triangles`` (T, 3) vertex indices wound
+    counter-clockwise seen from outside, the 4×4 row-major product projection · view that
+    PyBullet renders with, the camera position and the near and far planes.
     """
     flags = np.zeros((n, n), dtype=bool)  # [raster y (up), x]
+    triangles = np.asarray(triangles)
     if len(triangles):
         clip = vertices @ view_projection[:, :3].T + view_projection[:, 3]
-        edges, tris, _ = _clipped_geometry(clip, np.asarray(triangles), near)
+        triangles = _cull(clip, triangles, vertices, eye, near, far)
+        edges, tris, _ = _clipped_geometry(clip, triangles, near)
         if len(edges):
             ex, ey = project(edges, n)  # (E, 2)
             _flag_edges(flags, ex[:, 0], ey[:, 0], ex[:, 1], ey[:, 1])

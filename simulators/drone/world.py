@@ -84,7 +84,7 @@ class DroneWorld:
         # the camera must stay outside every visual prism while the drone is collision-free
         if self.circumscribed_radius(hi) >= hi + self.drone_radius:
             raise InvalidInputError("n_facets is too small for this drone_radius")
-        x0, y0, z0 = self.start
+        x0, _, z0 = self.start
         if not (
             abs(x0) < self.tunnel_half_width - self.drone_radius
             and self.drone_radius < z0 < self.tunnel_height - self.drone_radius
