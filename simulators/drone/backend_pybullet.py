@@ -51,7 +51,7 @@ from simulators.base import MissingDependencyError
 from .camera import pixel_coordinates, ray_directions
 from .envs import Obstacles
 from .primitives import PrimitiveLibrary
-from .tinyrenderer import ambiguous_pixels
+from .tinyrenderer import SceneMesh, ambiguous_pixels
 from .world import DroneWorld
 
 __all__ = ["NEAR_PLANE", "PyBulletSimulator", "import_pybullet"]
@@ -95,6 +95,8 @@ class PyBulletSimulator:
         self.library = library
         self._client: int | None = None
         self._pid: int | None = None
+        self._unit_prisms: dict[int, tuple[np.ndarray, tuple[list, list]]] = {}
+        self._walls: dict[tuple, tuple] = {}
 
     # ------------------------------------------------------------------ client
 
@@ -119,6 +121,26 @@ class PyBulletSimulator:
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self.pb = import_pybullet()
+
+    # PyBullet's createVisualShape keeps a reference to every element of the ``vertices`` and
+    # ``indices`` lists it is given (a refcount leak: ~10 KB per 64-vertex mesh, so ~0.6 MB
+    # per environment). Meshes are therefore built from cached unit lists, scaled by
+    # ``meshScale``: the same Python objects every time, nothing accumulates.
+
+    def unit_prism(self, n_pieces: int) -> tuple[np.ndarray, tuple[list, list]]:
+        """Unit prism mesh (array, and the cached lists handed to PyBullet)."""
+        if n_pieces not in self._unit_prisms:
+            verts, indices = _prism_mesh(self.world.n_facets, n_pieces)
+            self._unit_prisms[n_pieces] = (verts, (verts.tolist(), indices))
+        return self._unit_prisms[n_pieces]
+
+    def wall_quad(self, centre: tuple, half: tuple, inward: tuple):
+        """A tunnel face as a mesh (vertices, faces, cached lists), see ``_wall_quad``."""
+        key = (centre, half, inward)
+        if key not in self._walls:
+            verts, faces = _wall_quad(np.array(centre), np.array(half), np.array(inward))
+            self._walls[key] = (verts, faces, (verts.tolist(), faces.ravel().tolist()))
+        return self._walls[key]
 
     def scenes(self, obstacles: Obstacles) -> PyBulletScene:
         """Reset the client and build ``obstacles``; the previous scene becomes invalid."""
@@ -151,10 +173,8 @@ class PyBulletScene:
         self.kind: dict[int, tuple] = {}
         meshes: list[tuple[int, np.ndarray, np.ndarray]] = []
         for (centre, half), (normal, offset) in zip(boxes, planes, strict=True):
-            verts, faces = _wall_quad(np.array(centre), np.array(half), np.array(normal))
-            vis = pb.createVisualShape(
-                pb.GEOM_MESH, vertices=verts.tolist(), indices=faces.ravel().tolist(), **kw
-            )
+            verts, faces, lists = sim.wall_quad(tuple(centre), tuple(half), tuple(normal))
+            vis = pb.createVisualShape(pb.GEOM_MESH, vertices=lists[0], indices=lists[1], **kw)
             body = pb.createMultiBody(0, -1, vis, **kw)
             self.kind[body] = ("plane", np.array(normal, float), offset)
             meshes.append((body, verts, faces))
@@ -168,12 +188,15 @@ class PyBulletScene:
             length = float(obstacles.s_hi[k] - obstacles.s_lo[k])
             mid = ((a_lo[k] + a_hi[k]) / 2.0).tolist()
             quat = obstacles.quaternion[k].tolist()
-            unit, indices = _prism_mesh(n_f, max(1, math.ceil(length / _PIECE_LENGTH)))
-            verts = unit * [big_r, big_r, length]
-            vis = pb.createVisualShape(pb.GEOM_MESH, vertices=verts.tolist(), indices=indices, **kw)
+            unit, unit_lists = sim.unit_prism(max(1, math.ceil(length / _PIECE_LENGTH)))
+            scale = [big_r, big_r, length]
+            verts = unit * scale
+            vis = pb.createVisualShape(
+                pb.GEOM_MESH, vertices=unit_lists[0], indices=unit_lists[1], meshScale=scale, **kw
+            )
             body = pb.createMultiBody(0, -1, vis, basePosition=mid, baseOrientation=quat, **kw)
             self.kind[body] = ("prism", int(k), r)
-            meshes.append((body, verts, np.asarray(indices, dtype=np.intp).reshape(-1, 3)))
+            meshes.append((body, verts, np.asarray(unit_lists[1], dtype=np.intp).reshape(-1, 3)))
             types.append(pb.GEOM_CYLINDER)
             radii.append(r)
             lengths.append(length)
@@ -247,8 +270,10 @@ class PyBulletScene:
                 verts.append(self.pos[body] + local @ self.rot[body].T)
             tris.append(faces + start)
             start += len(local)
-        self.mesh_vertices = np.concatenate(verts) if verts else np.zeros((0, 3))
-        self.mesh_triangles = np.concatenate(tris) if tris else np.zeros((0, 3), np.intp)
+        self.mesh = SceneMesh(
+            np.concatenate(verts) if verts else np.zeros((0, 3)),
+            np.concatenate(tris) if tris else np.zeros((0, 3), np.intp),
+        )
 
     # ------------------------------------------------------------------ sensing
 
@@ -303,8 +328,7 @@ class PyBulletScene:
         m_view = np.array(view, dtype=np.float64).reshape(4, 4).T
         m_proj = np.array(self.projection, dtype=np.float64).reshape(4, 4).T
         return ambiguous_pixels(
-            self.mesh_vertices,
-            self.mesh_triangles,
+            self.mesh,
             m_proj @ m_view,
             eye,
             NEAR_PLANE,

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["ambiguous_pixels", "project"]
+__all__ = ["SceneMesh", "ambiguous_pixels", "project"]
 
 _AREA = 0.02  # px²: TinyRenderer drops |doubled area| <= 0.01 (float32)
 _EDGE_FLOOR = 2e-3  # px²: edge-function tolerance for on-screen coordinates
@@ -121,43 +121,62 @@ def _flag_edges(flags: np.ndarray, ax, ay, bx, by) -> None:
         flags[yi, xi] = True
 
 
-def _cull(
-    clip: np.ndarray,
-    triangles: np.ndarray,
-    vertices: np.ndarray,
-    eye: np.ndarray,
-    near: float,
-    far: float,
-) -> np.ndarray:
-    """Triangles that can matter: not entirely behind the near or beyond the far plane, not
-    entirely outside one side of the view, and front-facing (a silhouette edge is shared
-    with a front-facing triangle) unless nearly edge-on."""
-    corners = clip[triangles.T]  # (3, T, 4): reductions over the 3 corners stay vectorised
-    w, x, y = corners[..., 3], corners[..., 0], corners[..., 1]
-    keep = (w > near).any(axis=0) & (w < far * (1.0 + 1e-3)).any(axis=0)
-    ahead = (w > near).all(axis=0)
+class SceneMesh:
+    """Every rendered triangle of a scene, with what does not change from frame to frame:
+    face normals (for back-face culling) and the unique edges with their two triangles."""
+
+    def __init__(self, vertices: np.ndarray, triangles: np.ndarray) -> None:
+        self.vertices = np.asarray(vertices, dtype=np.float64)
+        self.triangles = np.asarray(triangles, dtype=np.intp).reshape(-1, 3)
+        tri = self.triangles
+        a = self.vertices[tri[:, 0]]
+        normal = np.cross(self.vertices[tri[:, 1]] - a, self.vertices[tri[:, 2]] - a)
+        self.normal = normal
+        self.normal_dot_a = (normal * a).sum(axis=1)
+        # front-facing or nearly edge-on from any camera within 100 m
+        self.facing_floor = -1e-6 * 100.0 * np.sqrt((normal * normal).sum(axis=1))
+        # unique undirected edges and the (one or two) triangles sharing each
+        pairs = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
+        owner = np.tile(np.arange(len(tri)), 3)
+        key = np.sort(pairs, axis=1)
+        order = np.lexsort((key[:, 1], key[:, 0]))
+        key, owner = key[order], owner[order]
+        first = np.ones(len(key), dtype=bool)
+        first[1:] = (key[1:] != key[:-1]).any(axis=1)
+        group = np.cumsum(first) - 1
+        self.edges = key[first]
+        self.edge_tri = np.full((len(self.edges), 2), -1, dtype=np.intp)
+        self.edge_tri[group[first], 0] = owner[first]
+        second = ~first
+        self.edge_tri[group[second], 1] = owner[second]
+
+    def __len__(self) -> int:
+        return len(self.triangles)
+
+
+def _visible(mesh: SceneMesh, clip: np.ndarray, eye: np.ndarray, near: float, far: float):
+    """Triangles that can matter (mask): not entirely behind the near or beyond the far plane,
+    not entirely outside one side of the view, and front-facing unless nearly edge-on (a
+    silhouette edge is shared with a front-facing triangle). Also: all corners in front."""
+    w = clip[:, 3]
+    tri = mesh.triangles
+    front = w > near
+    in_front = front[tri]  # (T, 3)
+    keep = in_front[:, 0] | in_front[:, 1] | in_front[:, 2]
+    ahead = in_front[:, 0] & in_front[:, 1] & in_front[:, 2]
+    before_far = w < far * (1.0 + 1e-3)
+    keep &= before_far[tri[:, 0]] | before_far[tri[:, 1]] | before_far[tri[:, 2]]
     margin = 1.0 + 1e-3
-    for side in (x - margin * w, -x - margin * w, y - margin * w, -y - margin * w):
-        keep &= ~(ahead & (side > 0).all(axis=0))
-    keep &= _facing(vertices, triangles, eye)
-    return triangles[keep]
-
-
-def _facing(vertices: np.ndarray, triangles: np.ndarray, eye: np.ndarray) -> np.ndarray:
-    """Front-facing or nearly edge-on triangles (counter-clockwise seen from outside)."""
-    a = vertices[triangles[:, 0]].T
-    u = vertices[triangles[:, 1]].T - a
-    v = vertices[triangles[:, 2]].T - a
-    nx, ny, nz = u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]
-    ex, ey, ez = eye[0] - a[0], eye[1] - a[1], eye[2] - a[2]
-    facing = nx * ex + ny * ey + nz * ez
-    scale = np.sqrt((nx * nx + ny * ny + nz * nz) * (ex * ex + ey * ey + ez * ez))
-    return facing > -1e-6 * scale
+    x, y = clip[:, 0], clip[:, 1]
+    for side in (x > margin * w, -x > margin * w, y > margin * w, -y > margin * w):
+        out = side & front  # the vertex is in front and beyond that side of the view
+        keep &= ~(out[tri[:, 0]] & out[tri[:, 1]] & out[tri[:, 2]])
+    keep &= mesh.normal @ eye - mesh.normal_dot_a > mesh.facing_floor
+    return keep, ahead
 
 
 def ambiguous_pixels(
-    vertices: np.ndarray,
-    triangles: np.ndarray,
+    mesh: SceneMesh,
     view_projection: np.ndarray,
     eye: np.ndarray,
     near: float,
@@ -167,32 +186,46 @@ def ambiguous_pixels(
     """Flat indices (row-major, image rows top-down as PyBullet returns them) of the pixels
     whose TinyRenderer segmentation may depend on float32 rounding.
 
-    ``vertices`` (V, 3) in the world frame, ``triangles`` (T, 3) vertex indices wound
-    counter-clockwise seen from outside, the 4×4 row-major product projection · view that
-    PyBullet renders with, the camera position and the near and far planes.
+    ``mesh`` holds the world-frame triangles (counter-clockwise seen from outside); the 4×4
+    row-major product projection · view is what PyBullet renders with; ``eye`` the camera.
     """
     flags = np.zeros((n, n), dtype=bool)  # [raster y (up), x]
-    triangles = np.asarray(triangles)
-    if len(triangles):
-        clip = vertices @ view_projection[:, :3].T + view_projection[:, 3]
-        triangles = _cull(clip, triangles, vertices, eye, near, far)
-        edges, tris, _ = _clipped_geometry(clip, triangles, near)
-        if len(edges):
+    if len(mesh):
+        clip = mesh.vertices @ view_projection[:, :3].T + view_projection[:, 3]
+        keep, ahead = _visible(mesh, clip, np.asarray(eye, dtype=np.float64), near, far)
+        # triangles entirely in front of the near plane: their edges and their areas
+        whole = keep & ahead
+        sx, sy = project(clip, n)
+        t0, t1 = mesh.edge_tri[:, 0], mesh.edge_tri[:, 1]
+        use = whole[t0] | ((t1 >= 0) & whole[np.maximum(t1, 0)])
+        e = mesh.edges[use]
+        _flag_edges(flags, sx[e[:, 0]], sy[e[:, 0]], sx[e[:, 1]], sy[e[:, 1]])
+        tri = mesh.triangles[whole]
+        tx, ty = sx[tri], sy[tri]
+        _flag_small(flags, tx, ty)
+        # triangles crossing the near plane: clip them as TinyRenderer does
+        crossing = mesh.triangles[keep & ~ahead]
+        if len(crossing):
+            edges, tris, _ = _clipped_geometry(clip, crossing, near)
             ex, ey = project(edges, n)  # (E, 2)
             _flag_edges(flags, ex[:, 0], ey[:, 0], ex[:, 1], ey[:, 1])
-        if len(tris):
-            tx, ty = project(tris, n)  # (S, 3)
-            doubled = (tx[:, 2] - tx[:, 0]) * (ty[:, 1] - ty[:, 0]) - (tx[:, 1] - tx[:, 0]) * (
-                ty[:, 2] - ty[:, 0]
-            )
-            small = np.abs(doubled) <= _AREA
-            if small.any():
-                sx, sy = tx[small], ty[small]
-                _flag_boxes(
-                    flags,
-                    np.ceil(sx.min(axis=1) - _SLACK),
-                    np.floor(sx.max(axis=1) + _SLACK),
-                    np.ceil(sy.min(axis=1) - _SLACK),
-                    np.floor(sy.max(axis=1) + _SLACK),
-                )
+            tx, ty = project(tris, n)
+            _flag_small(flags, tx, ty)
     return np.flatnonzero(flags[::-1])  # raster row y is image row n − 1 − y
+
+
+def _flag_small(flags: np.ndarray, tx: np.ndarray, ty: np.ndarray) -> None:
+    """Flag the bounding boxes of triangles (S, 3) TinyRenderer may discard as degenerate."""
+    doubled = (tx[:, 2] - tx[:, 0]) * (ty[:, 1] - ty[:, 0]) - (tx[:, 1] - tx[:, 0]) * (
+        ty[:, 2] - ty[:, 0]
+    )
+    small = np.abs(doubled) <= _AREA
+    if small.any():
+        sx, sy = tx[small], ty[small]
+        _flag_boxes(
+            flags,
+            np.ceil(sx.min(axis=1) - _SLACK),
+            np.floor(sx.max(axis=1) + _SLACK),
+            np.ceil(sy.min(axis=1) - _SLACK),
+            np.floor(sy.max(axis=1) + _SLACK),
+        )
