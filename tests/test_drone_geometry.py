@@ -230,7 +230,8 @@ def test_ray_tunnel_walls_floor_ceiling():
         )
         assert on_face
         before = p + 0.999999 * t * d
-        assert abs(before[0]) < 5.0 and 0.0 < before[2] < 4.0
+        assert abs(before[0]) < 5.0
+        assert 0.0 < before[2] < 4.0
 
 
 def test_segment_line_distance_dense_sampling():

@@ -239,7 +239,8 @@ def test_rollout_picture(tasks):
     fig = plot_rollout(task, params, env, trace=trace)
     assert len(fig.axes) == 3  # top view, depth image, colour bar
     top = fig.axes[0]
-    assert len(top.patches) > 0 and len(top.lines) >= 3
+    assert len(top.patches) > 0
+    assert len(top.lines) >= 3
 
 
 SCHEMA_KEYS = {
@@ -276,7 +277,8 @@ def test_presets_use_the_schema_and_valid_task_arguments():
         assert set(preset.get("generator", {})) <= set(task.generator_defaults)
         assert set(preset.get("sweep", {}).get("generator", {})) <= set(task.generator_defaults)
     paper = presets["paper"]
-    assert paper["prior"]["m"] == 50 and paper["prior"]["l"] == 50
+    assert paper["prior"]["m"] == 50
+    assert paper["prior"]["l"] == 50
     assert paper["sweep"]["n_envs"] == [980, 1480, 4480]
     assert presets["laptop"]["sweep"]["generator"]["n_obstacles"] == [10, 15, 20, 23, 25, 30]
     assert len(presets["laptop"]["sweep"]["n_envs"]) >= 2

@@ -178,9 +178,7 @@ class PyBulletScene:
             body = pb.createMultiBody(0, -1, vis, **kw)
             self.kind[body] = ("plane", np.array(normal, float), offset)
             meshes.append((body, verts, faces))
-        n_f = world.n_facets
         types, radii, lengths, halves, frame_pos, frame_orn = [], [], [], [], [], []
-        self.prism_index: list[int] = []
         a_lo, a_hi = obstacles.segment_ends()
         for k in np.flatnonzero(obstacles.present):
             r = float(obstacles.radius[k])
