@@ -17,7 +17,7 @@ def _reference_logits(policy: DepthPolicy, params: np.ndarray, depth: np.ndarray
     def elu(z):
         return np.where(z > 0, z, np.exp(np.minimum(z, 0)) - 1)
 
-    x = 1.0 - depth / policy.max_depth
+    x = np.minimum(1.0, 0.25 / depth)
     win = sliding_window_view(x, (4, 4), axis=(1, 2))[:, ::2, ::2]  # (B, 24, 24, 4, 4)
     h1 = elu(np.einsum("bijkl,ckl->bcij", win, w["conv1_w"]) + w["conv1_b"][None, :, None, None])
     win2 = sliding_window_view(h1, (2, 2), axis=(2, 3))  # (B, 4, 23, 23, 2, 2)

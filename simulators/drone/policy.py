@@ -3,16 +3,18 @@
 Architecture (after the paper's ref. [Veer20, §5.1] and the original code: two small
 convolutions with ELU, Linear(529→25), Linear(25→25), argmax over the primitives):
 
-    x = 1 − depth / max_depth                      50×50, in [0, 1): near obstacles → 1
+    x = min(1, 0.25 m / depth)                     50×50 nearness in (0, 1]
     conv 1→4, 4×4 kernel, stride 2, ELU            4×24×24      (68 parameters)
     conv 4→1, 2×2 kernel, stride 1, ELU            1×23×23      (17)
     linear 529→25, ELU                             25           (13 250)
     linear 25→25                                   25 logits    (650)
     primitive = argmax(logits)                     (first index on ties)
 
-13 985 parameters in all. The original applied tanh before the argmax; tanh is strictly
-increasing, so it changes the choice only where float saturation makes two logits tie at
-±1, which is an artefact we leave out.
+13 985 parameters in all. The input is nearness rather than depth, so that the close obstacles,
+which decide the next primitive, stand out: with 1 − depth/20 every surface nearer than 3 m
+falls in [0.85, 1] (and ES learned more slowly in our tests). The original applied tanh before
+the argmax; tanh is strictly increasing, so it changes the choice only where float saturation
+makes two logits tie at ±1, which is an artefact we leave out.
 
 Determinism: every sum is written out elementwise (taps one after the other, the 529- and
 25-long dot products as a fixed pairwise tree) instead of calling BLAS, whose summation order
@@ -31,6 +33,7 @@ __all__ = ["DepthPolicy"]
 _C1, _K1, _S1 = 4, 4, 2  # conv 1: channels, kernel, stride
 _K2 = 2  # conv 2: kernel (1 output channel)
 _HIDDEN = 25
+_NEAR = 0.25  # m: the input is the nearness 0.25 m / depth, capped at 1
 
 
 def _elu(z: np.ndarray) -> np.ndarray:
@@ -55,7 +58,6 @@ class DepthPolicy:
 
     image_size: int = 50
     n_actions: int = 25
-    max_depth: float = 20.0
 
     def __post_init__(self) -> None:
         if self.conv2_size < 1:
@@ -103,10 +105,10 @@ class DepthPolicy:
         """He-uniform weights U(±√(6/fan_in)) and zero biases, seeded.
 
         PyTorch's default U(±1/√fan_in) makes the logits almost independent of the image
-        (their spread over images is ~0.004 against ~0.1 between primitives), so the initial
-        policy flies one fixed primitive and ES perturbations of size σ ≈ 0.03 rarely change
-        a decision. With He scaling the choice already depends on the image, which ES can
-        then shape.
+        (on first images of D_gen: std over images 0.0025 against a spread of 0.12 between
+        primitives; one primitive chosen for all 100 images), so ES perturbations of size
+        σ ≈ 0.03 rarely change a decision. With He scaling and zero biases (std 0.053
+        against 0.16) the choice already depends on the image, which ES can then shape.
         """
         rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x6472]))
         fan_in = {
@@ -130,7 +132,7 @@ class DepthPolicy:
     def logits(self, params: np.ndarray, depth: np.ndarray) -> np.ndarray:
         """Logits (B, n_actions) of depth images (B, n, n) under parameters θ."""
         w = self.unpack(np.asarray(params, dtype=np.float64))
-        x = 1.0 - np.asarray(depth, dtype=np.float64) / self.max_depth
+        x = _NEAR / np.maximum(np.asarray(depth, dtype=np.float64), _NEAR)  # nearness
         n1, n2 = self.conv1_size, self.conv2_size
         span1 = _S1 * (n1 - 1) + 1
         h1 = np.broadcast_to(w["conv1_b"][None, :, None, None], (x.shape[0], _C1, n1, n1))

@@ -15,11 +15,12 @@ untrained policies (~3 steps) and ~550/s for policies that survive ~4.7 steps. W
 improves, pipeline overhead), i.e. 600/s on 2 cores.
 
 ES hyper-parameters: σ = 0.03, Adam step 0.03 (mean and log-σ). With the He-initialised
-network these improve the held-out cost on D_gen (N_O = 30) from 0.83 to ~0.72 in 15
-iterations with l = 16 and 8 pairs (``tests/test_drone_es.py`` runs a smaller version of
-this). σ = 0.1 perturbs the 14K weights so much that every perturbed policy is random, and
-PyTorch's default (smaller) initialisation makes every small perturbation a no-op (see
-``DepthPolicy.initial_params``).
+network they improve the held-out cost on D_gen (N_O = 30) of every one of four priors, from
+0.815 to 0.61–0.72 (mean 0.68) in 15 iterations with l = 16 and 8 pairs, and to 0.67–0.79
+(mean 0.74) in 10 iterations with l = 12 and 6 pairs; ``tests/test_drone_es.py`` runs the
+latter on two datasets. With σ = 0.1 every perturbed policy is random (no progress in 30
+iterations), and PyTorch's default (smaller) initialisation makes small perturbations no-ops
+(see ``DepthPolicy.initial_params``).
 """
 
 from __future__ import annotations

@@ -80,7 +80,7 @@ class DroneTask(Task):
         self.drone_radius = float(drone_radius)
         self.world = DroneWorld(horizon=self.horizon, drone_radius=self.drone_radius)
         self.library = build_library(self.world)
-        self.policy = DepthPolicy(self.world.image_size, self.library.size, self.world.max_depth)
+        self.policy = DepthPolicy(self.world.image_size, self.library.size)
         self._simulator = None
         if self.backend == "pybullet":
             from .backend_pybullet import NEAR_PLANE, PyBulletSimulator
