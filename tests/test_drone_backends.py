@@ -116,7 +116,7 @@ def test_one_client_reset_per_environment_does_not_leak(pair):
     eye = np.array([0.0, 0.0, 2.0])
 
     def use_once():
-        scene = sim.scenes(analytic.parse(env))
+        scene = sim.scene(analytic.parse(env))
         scene.sense(np.zeros(1, np.intp), eye[None])
         scene.collide(np.zeros(1, np.intp), eye[None], np.array([12]))
 

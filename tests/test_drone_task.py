@@ -282,3 +282,21 @@ def test_presets_use_the_schema_and_valid_task_arguments():
     assert paper["sweep"]["n_envs"] == [980, 1480, 4480]
     assert presets["laptop"]["sweep"]["generator"]["n_obstacles"] == [10, 15, 20, 23, 25, 30]
     assert len(presets["laptop"]["sweep"]["n_envs"]) >= 2
+
+
+def test_importing_the_task_imports_neither_pybullet_nor_matplotlib():
+    import subprocess
+
+    code = (
+        "import sys, numpy as np, simulators\n"
+        "t = simulators.make('drone')\n"
+        "t.rollout(t.initial_params(), t.sample_real(np.random.default_rng(0)))\n"
+        "print('pybullet' in sys.modules, 'matplotlib' in sys.modules)\n"
+    )
+    from conftest import REPO, _env
+
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=_env(), cwd=REPO
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["False", "False"]

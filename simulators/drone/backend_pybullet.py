@@ -1,15 +1,21 @@
 """The PyBullet backend: the reference that the analytic backend is checked against.
 
 World. One PyBullet ``DIRECT`` client per process, created lazily and reused: each
-environment starts with ``resetSimulation`` (which frees every body and shape, so nothing
-leaks; ``removeBody`` + ``removeCollisionShape`` would leak ~0.1 MB per environment). Then:
+environment starts with ``resetSimulation``, which frees every body and shape
+(``removeBody`` + ``removeCollisionShape`` would leak ~0.1 MB per environment). Then:
 
-- the tunnel: four static boxes (walls, floor, ceiling), rendered and collidable;
-- each obstacle: a ``GEOM_CYLINDER`` collision shape of radius r (exact, Bullet's primitive)
-  and a visual mesh, the regular ``n_facets``-gon prism circumscribing it, both cut to the
-  part of the axis inside the reachable/visible region (``DroneWorld.visible_y_range``);
-- the collision shapes in static compound bodies of ≤ 16 children each (PyBullet silently
-  drops further children), transparent so that they are not rendered.
+- the tunnel: four static boxes (walls, floor, ceiling) for collisions, seen as their inner
+  faces (one quad each);
+- each obstacle: a ``GEOM_CYLINDER`` collision shape of radius r (Bullet's exact primitive)
+  and a visual mesh, the regular ``n_facets``-gon prism circumscribing it (cut into 2 m
+  pieces, which TinyRenderer rasterises faster), both limited to the part of the axis inside
+  the region any ray or the drone can reach (``DroneWorld.visible_y_range``);
+- the collision shapes in static compound bodies of ≤ 16 children (PyBullet silently drops
+  further children), transparent so that they are not rendered.
+
+``createVisualShape`` keeps a reference to every element of the ``vertices``/``indices`` lists
+it is given (~0.6 MB per environment here), so meshes are made from cached unit lists scaled
+by ``meshScale``.
 
 Sensing. ``getCameraImage`` with the TinyRenderer (50×50, 130° field of view, near plane
 0.05 m, far plane ``max_depth``) renders the scene; its segmentation mask says which body
@@ -19,18 +25,22 @@ is taken from PyBullet and the depth value is made exact:
 
 - depth: the camera model's ray of the pixel is intersected, in float64, with the body the
   mask names, at the pose PyBullet reports for it (Cyrus–Beck clipping against the prism's
-  faces, or the tunnel plane). TinyRenderer's own float32 depth (``render_raw``, ~1e-4 m,
-  compared with the analytic backend in the tests) is not used.
+  faces, or the tunnel plane). TinyRenderer's own float32 depth (``render_raw``, within
+  ~8e-4 m, compared with the analytic backend in the tests) is not fed to the policy.
 - visibility: trusted except on the pixels where TinyRenderer's float32 rasterisation may
   decide by rounding (``tinyrenderer.ambiguous_pixels``: samples within rounding of a
   projected edge, where silhouettes and cracks between triangles are, and samples under
-  triangles it discards as degenerate), a few dozen per image. Those, and any pixel whose
+  triangles it discards as degenerate), ~4 % of the pixels. Those, and any pixel whose
   named body the exact ray misses, are intersected with every body.
+
+So both backends see the same surfaces through the same rays; they differ in how they find
+them (rasterisation + Cyrus–Beck here, per-row quadratics + one face in ``backend_analytic``),
+and the tests require bitwise-equal costs.
 
 Why not ``rayTestBatch``: 2,500 rays against primitive cylinders run ~1.2 rollouts/s, its
 hits lie up to ~1 mm outside the surface and ~0.05 % of grazing rays report false hits.
 
-Collisions. ``getClosestPoints`` between the compound body and a capsule (radius ρ) around
+Collisions. ``getClosestPoints`` between the compound bodies and a capsule (radius ρ) around
 each segment of the executed primitive's waypoint polyline: the swept sphere, as in the
 analytic backend. A first query with one capsule around the whole primitive (radius ρ plus
 the polyline's deviation from its chord, plus 1 mm) skips primitives that touch nothing.
@@ -122,10 +132,8 @@ class PyBulletSimulator:
         self.__dict__.update(state)
         self.pb = import_pybullet()
 
-    # PyBullet's createVisualShape keeps a reference to every element of the ``vertices`` and
-    # ``indices`` lists it is given (a refcount leak: ~10 KB per 64-vertex mesh, so ~0.6 MB
-    # per environment). Meshes are therefore built from cached unit lists, scaled by
-    # ``meshScale``: the same Python objects every time, nothing accumulates.
+    # createVisualShape leaks a reference to every element of the vertex and index lists it
+    # is given (~10 KB per 64-vertex mesh): hand it the same cached lists every time.
 
     def unit_prism(self, n_pieces: int) -> tuple[np.ndarray, tuple[list, list]]:
         """Unit prism mesh (array, and the cached lists handed to PyBullet)."""
@@ -142,7 +150,7 @@ class PyBulletSimulator:
             self._walls[key] = (verts, faces, (verts.tolist(), faces.ravel().tolist()))
         return self._walls[key]
 
-    def scenes(self, obstacles: Obstacles) -> PyBulletScene:
+    def scene(self, obstacles: Obstacles) -> PyBulletScene:
         """Reset the client and build ``obstacles``; the previous scene becomes invalid."""
         client = self._connect()
         self.pb.resetSimulation(physicsClientId=client)
@@ -150,7 +158,7 @@ class PyBulletSimulator:
 
 
 class PyBulletScene:
-    """One environment inside the simulator's client (valid until the next ``scenes``)."""
+    """One environment inside the simulator's client (valid until the next ``scene``)."""
 
     def __init__(self, sim: PyBulletSimulator, client: int, obstacles: Obstacles) -> None:
         pb, world = sim.pb, sim.world

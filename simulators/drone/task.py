@@ -192,7 +192,7 @@ class DroneTask(Task):
         obstacles = self.parse(env)
         if self.backend == "analytic":
             return AnalyticScenes(self.world, self.library, [obstacles])
-        return self._simulator.scenes(obstacles)
+        return self._simulator.scene(obstacles)
 
     def _run_block(
         self, params_batch: np.ndarray, parsed: list[Obstacles], record_depth: bool
@@ -200,7 +200,7 @@ class DroneTask(Task):
         if self.backend == "analytic":
             scene = AnalyticScenes(self.world, self.library, parsed)
         else:
-            scene = self._simulator.scenes(parsed[0])
+            scene = self._simulator.scene(parsed[0])
         return run_episodes(
             scene,
             self.policy,
