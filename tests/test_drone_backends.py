@@ -130,3 +130,44 @@ def test_one_client_reset_per_environment_does_not_leak(pair):
     # removeBody + removeCollisionShape would leak ~0.1 MB per environment, and fresh vertex
     # lists handed to createVisualShape ~0.6 MB (see PyBulletSimulator.unit_prism)
     assert rss_mb() - before < 5.0
+
+
+def _cyrus_beck_depth(task, env, eye):
+    """Depth image by brute force: every pixel's ray against every obstacle's prism (clipped
+    against all 16 faces in the obstacle's frame) and the four tunnel planes."""
+    from simulators.drone.camera import ray_directions
+    from simulators.drone.geometry import quaternion_to_matrix
+
+    world = task.world
+    rays = ray_directions(world).reshape(-1, 3)
+    n_f = world.n_facets
+    ang = 2 * np.pi * np.arange(n_f) / n_f
+    depth = np.full(len(rays), world.max_depth)
+    for plane_axis, offset in ((0, 5.0), (0, -5.0), (2, 0.0), (2, 4.0)):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (offset - eye[plane_axis]) / rays[:, plane_axis]
+        depth = np.where(t > 0, np.minimum(depth, t), depth)
+    for r, c, q in zip(env["radii"], env["centres"], env["quaternions"], strict=True):
+        rot = quaternion_to_matrix(np.asarray(q, float) / np.linalg.norm(q))
+        o = rot.T @ (eye - np.asarray(c))
+        d = rays @ rot  # rows: Rᵀ d
+        n_o = o[0] * np.cos(ang) + o[1] * np.sin(ang)  # (faces,)
+        n_d = d[:, :1] * np.cos(ang) + d[:, 1:2] * np.sin(ang)  # (pixels, faces)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (r - n_o) / n_d
+        t_in = np.where(n_d < 0, t, -np.inf).max(axis=1)
+        t_out = np.where(n_d > 0, t, np.inf).min(axis=1)
+        hit = (t_in <= t_out) & (t_in > 0)
+        depth = np.where(hit, np.minimum(depth, t_in), depth)
+    return depth.reshape(world.image_size, world.image_size)
+
+
+def test_analytic_depth_equals_brute_force_ray_casting(pair):
+    analytic, _ = pair
+    rng = np.random.default_rng(9)
+    for i in range(12):
+        env = analytic.sample_generated(np.random.default_rng([10, i]), n_obstacles=30)
+        eyes = _free_positions(analytic, env, rng, 3)
+        got = analytic.scene(env).sense(np.zeros(len(eyes), np.intp), eyes)
+        for eye, image in zip(eyes, got, strict=True):
+            np.testing.assert_allclose(image, _cyrus_beck_depth(analytic, env, eye), atol=1e-9)

@@ -14,6 +14,10 @@ untrained policies (~3 steps) and ~550/s for policies that survive ~4.7 steps. W
 300 rollouts/s per core for the whole pipeline (a shared machine, longer episodes as ES
 improves, pipeline overhead), i.e. 600/s on 2 cores.
 
+Measured end to end with the pipeline's ``pac-certify run --workers 2`` on this machine while
+other jobs ran (load 2–4.5): smoke 3,392 rollouts in 7.6 s; demo 80,536 in 107 s; laptop
+774,550 in 1,227 s (20.5 min, 634 rollouts/s).
+
 ES hyper-parameters: σ = 0.03, Adam step 0.03 (mean and log-σ). With the He-initialised
 network they improve the held-out cost on D_gen (N_O = 30) of every one of four priors, from
 0.815 to 0.61–0.72 (mean 0.68) in 15 iterations with l = 16 and 8 pairs, and to 0.67–0.79
