@@ -44,6 +44,12 @@ __all__ = [
 # Built-in tasks: (name, lazy entry point, pip extra with its optional dependencies, description)
 _BUILTIN_TASKS: tuple[tuple[str, str, str | None, str], ...] = (
     (
+        "drone",
+        "simulators.drone:DroneTask",
+        None,
+        "vision-based quadrotor navigation through obstacle fields (paper §V-A)",
+    ),
+    (
         "toy",
         "simulators.toy:ToyTask",
         None,
