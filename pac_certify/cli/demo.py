@@ -1,37 +1,52 @@
-"""``pac-certify demo``: certify a built-in example end to end and write the certificate."""
+"""``pac-certify demo``: the paper's drone experiment at demo scale, end to end, with its report.
+
+Equivalent to ``pac-certify run --task drone --preset demo --out pac-certify-demo``: m prior
+policies trained by evolution strategies on generated obstacle fields, frozen and hashed, then
+certified on real environments, with held-out validation, the data-splitting baseline and the
+certificate documents. Re-running resumes (finished work is reused).
+"""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
-import numpy as np
+from . import run as run_command
+
+DEMO_TASK, DEMO_PRESET = "drone", "demo"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser(
         "demo",
-        help="run the built-in example and write its certificate",
-        description="Certify a built-in example: 50 prior policies with known failure rates "
-        "on 980 real environments (the size of the paper's smallest real dataset).",
+        help="run the drone experiment at demo scale and write its certificate report",
+        description=__doc__.splitlines()[0],
     )
     parser.add_argument("--out", default="pac-certify-demo", help="output folder")
-    parser.add_argument("--delta", type=float, default=0.01)
+    parser.add_argument("--backend", choices=("serial", "process", "dask"), help="default: process")
+    parser.add_argument("--workers", type=int, help="worker processes (0 = all cores)")
+    parser.add_argument("--quiet", action="store_true", help="no progress output")
     parser.set_defaults(handler=run)
 
 
-def example_costs(seed: int = 0, m: int = 50, n_envs: int = 980) -> np.ndarray:
-    """A reproducible m×N 0/1 cost matrix: policies with failure rates spread over [0.1, 0.5]."""
-    rng = np.random.default_rng(seed)
-    rates = np.sort(rng.uniform(0.1, 0.5, size=m))
-    return (rng.uniform(size=(m, n_envs)) < rates[:, None]).astype(np.float64)
+def _run_args(args: argparse.Namespace) -> argparse.Namespace:
+    """The equivalent ``pac-certify run`` arguments, parsed by that command's own parser."""
+    parser = argparse.ArgumentParser(prog="pac-certify")
+    run_command.register(parser.add_subparsers(dest="command"))
+    argv = ["run", "--task", DEMO_TASK, "--preset", DEMO_PRESET, "--out", str(args.out)]
+    if args.backend:
+        argv += ["--backend", args.backend]
+    if args.workers is not None:
+        argv += ["--workers", str(args.workers)]
+    if args.quiet:
+        argv.append("--quiet")
+    return parser.parse_args(argv)
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..costs import save_costs
-    from .certify import certify_file
-
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    costs_path = save_costs(out / "costs.npy", example_costs())
-    return certify_file(costs_path, out=out, delta=args.delta)
+    status = run_command.run(_run_args(args))
+    report = Path(args.out) / "certificate.html"
+    if status == 0:
+        where = report if report.is_file() else Path(args.out) / "certificate.json"
+        print(f"report:         {where}")
+    return status
