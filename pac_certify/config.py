@@ -36,6 +36,8 @@ from pathlib import Path
 from typing import Any
 
 from .errors import InvalidInputError
+from .es import OPTIMIZERS, SELECTIONS
+from .posterior import OBJECTIVES, SOLVERS
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -55,9 +57,6 @@ __all__ = [
 ]
 
 BACKENDS = ("serial", "process", "dask", "ray")
-OBJECTIVES = ("kl", "quadratic", "mcallester")
-SOLVERS = ("exact", "rep")
-OPTIMIZERS = ("adam", "sgd")
 # keys that choose *where* the work runs; excluded from the run's identity hash
 EXECUTION_ONLY = ("backend", "workers", "scheduler")
 _MAX_INT = 2**63 - 1
@@ -76,6 +75,7 @@ DEFAULTS: dict[str, Any] = {
         "std_learning_rate": 0.05,
         "optimizer": "adam",
         "min_sigma": 0.001,
+        "select": "best",
     },
     "real": {"n_envs": 980, "n_test": 1000, "seed": 1},
     "certify": {"delta": 0.01, "objective": "kl", "solver": "exact"},
@@ -219,6 +219,7 @@ SCHEMA: dict[str, Any] = {
         "std_learning_rate": _float(0.0),
         "optimizer": _choice(*OPTIMIZERS),
         "min_sigma": _float(0.0),
+        "select": _choice(*SELECTIONS),
     },
     "real": {"n_envs": _int(1, 100_000_000), "n_test": _int(0, 100_000_000), "seed": _int(0)},
     "certify": {

@@ -13,7 +13,10 @@ search distribution N(μ, diag σ²), as in Veer et al. 2020, Sec. 4.1:
   g_μ = σ ⊙ Σ_k u_k z_k and g_s = ½ Σ_k u_k (z_k² − 1) (SNES), where z_k = ±ε_k;
 - update: ``optimizer = "sgd"`` is plain SNES, μ ← μ + η_μ g_μ, s ← s + η_σ g_s;
   ``optimizer = "adam"`` (the default, as Veer et al.'s implementation) feeds the same natural
-  gradient to Adam (Kingma & Ba 2015) with step sizes η_μ and η_σ; σ is floored at ``min_sigma``.
+  gradient to Adam (Kingma & Ba 2015) with step sizes η_μ and η_σ; σ is floored at ``min_sigma``;
+- output: ``select = "best"`` (default) returns the search distribution N(μ_t, σ_t²) of the
+  iterate with the lowest dataset loss L(π_{μ_t}, Ŝ) (t = 0..iterations, latest on ties), so A
+  never returns a policy worse on Ŝ than its start; ``"last"`` returns the final iterate.
 
 Determinism (what makes A a *deterministic* algorithm, as Theorem 2 requires): all randomness
 comes from one ``numpy.random.Generator`` seeded by the caller, drawn in this process in a fixed
@@ -36,6 +39,7 @@ from .errors import InvalidInputError
 __all__ = ["ESConfig", "ESResult", "rank_utilities", "train_es"]
 
 OPTIMIZERS = ("adam", "sgd")
+SELECTIONS = ("best", "last")
 _ADAM_BETA1, _ADAM_BETA2, _ADAM_EPS = 0.9, 0.999, 1e-8
 
 Evaluate = Callable[[np.ndarray, Sequence[Any]], np.ndarray]
@@ -70,6 +74,7 @@ class ESConfig:
     std_learning_rate: float | None = None
     optimizer: str = "adam"
     min_sigma: float = 1e-3
+    select: str = "best"
 
     def __post_init__(self) -> None:
         _integer(self.iterations, "iterations", 0)
@@ -82,6 +87,10 @@ class ESConfig:
         if self.optimizer not in OPTIMIZERS:
             raise InvalidInputError(
                 f"es.optimizer must be one of {', '.join(OPTIMIZERS)}; got {self.optimizer!r}"
+            )
+        if self.select not in SELECTIONS:
+            raise InvalidInputError(
+                f"es.select must be one of {', '.join(SELECTIONS)}; got {self.select!r}"
             )
         if self.min_sigma > self.sigma:
             raise InvalidInputError(
@@ -108,8 +117,9 @@ class ESResult:
     """Output of A(Ŝ): the final search distribution N(mean, diag std²) and its history.
 
     The drone/toy prior policy is ``mean``; tasks with Gaussian policies (grasp) use both.
-    ``loss_history[t]`` is L(π_{μ_t}, Ŝ) for t = 0..iterations (μ_0 = θ_0, the last = ``mean``);
-    ``population_loss[t]`` is the mean loss of iteration t's 2·pairs perturbed policies.
+    ``loss_history[t]`` is L(π_{μ_t}, Ŝ) for t = 0..iterations (μ_0 = θ_0); ``selected`` is the
+    t whose (μ_t, σ_t) is returned (``config.select``); ``population_loss[t]`` is the mean loss
+    of iteration t's 2·pairs perturbed policies.
     """
 
     mean: np.ndarray
@@ -118,6 +128,7 @@ class ESResult:
     population_loss: np.ndarray
     n_rollouts: int
     config: ESConfig = field(default_factory=ESConfig)
+    selected: int = -1
 
     @property
     def initial_loss(self) -> float:
@@ -127,7 +138,7 @@ class ESResult:
     @property
     def final_loss(self) -> float:
         """L(π_μ, Ŝ) of the returned mean."""
-        return float(self.loss_history[-1])
+        return float(self.loss_history[self.selected])
 
 
 def rank_utilities(losses: np.ndarray) -> np.ndarray:
@@ -201,6 +212,7 @@ def train_es(
     adam_v = np.zeros(2 * dim)
     history = []
     pop_history = []
+    iterates = []  # (μ_t, log σ_t), kept only while they may be selected
     n_rollouts = 0
     for t in range(1, config.iterations + 1):
         sigma = np.exp(log_sigma)
@@ -210,6 +222,8 @@ def train_es(
         losses = _losses(evaluate, thetas, envs)
         n_rollouts += thetas.shape[0] * len(envs)
         history.append(losses[0])
+        if config.select == "best" and losses[0] <= min(history):
+            iterates = [(mu, log_sigma)]  # the best so far (latest on ties)
         pop_history.append(math.fsum(losses[1:].tolist()) / config.population)
         u = rank_utilities(losses[1:])
         # SNES natural gradient (Wierstra et al. 2014, Alg. 6), ascent on utility = descent on L
@@ -231,6 +245,10 @@ def train_es(
     final = _losses(evaluate, mu[None, :], envs)
     n_rollouts += len(envs)
     history.append(final[0])
+    selected = len(history) - 1
+    if config.select == "best" and final[0] > min(history):
+        selected = max(t for t, loss in enumerate(history) if loss == min(history))
+        mu, log_sigma = iterates[0]
     return ESResult(
         mean=_frozen(mu),
         std=_frozen(np.exp(log_sigma)),
@@ -238,6 +256,7 @@ def train_es(
         population_loss=_frozen(np.array(pop_history)),
         n_rollouts=n_rollouts,
         config=config,
+        selected=selected,
     )
 
 

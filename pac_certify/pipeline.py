@@ -116,6 +116,7 @@ def run_unit(unit: ESUnit | EvalUnit) -> dict[str, np.ndarray]:
             "std": np.asarray(res.std),
             "loss_history": np.asarray(res.loss_history),
             "population_loss": np.asarray(res.population_loss),
+            "selected": np.array(res.selected, dtype=np.int64),
             "n_rollouts": np.array(res.n_rollouts, dtype=np.int64),
         }
     costs = np.asarray(task.evaluate(unit.params[None, :], list(unit.envs)), dtype=np.float64)
@@ -139,6 +140,7 @@ def _looks_done(unit: ESUnit | EvalUnit, arrays: Mapping[str, np.ndarray], dim: 
                 and arrays["std"].shape == (dim,)
                 and arrays["loss_history"].shape == (t + 1,)
                 and arrays["population_loss"].shape == (t,)
+                and arrays["selected"].shape == ()
             )
         costs = arrays["costs"]
         return costs.shape == (len(unit.envs),) and bool(((costs >= 0) & (costs <= 1)).all())
@@ -289,7 +291,8 @@ class _Runner:
     def _freeze(self, folder, generator, datasets, rows) -> dict[str, Any]:
         created = utc_now()
         datasets_sha = self.store.write_json(f"{folder}/datasets.json", datasets)
-        params = {k: np.stack([r[k] for r in rows]) for k in ("mean", "std", "loss_history")}
+        keys = ("mean", "std", "loss_history", "selected")
+        params = {k: np.stack([r[k] for r in rows]) for k in keys}
         params["population_loss"] = np.stack([r["population_loss"] for r in rows])
         params_sha = self.store.write_file(f"{folder}/params.npz", npz_bytes(params))
         return {
@@ -485,8 +488,10 @@ def compute_costs(
     )
     es_final, es_initial = [], []
     for record in prior["points"]:
-        hist = runner.prior_params(record)["loss_history"]
-        es_final.append(hist[:, -1].copy())
+        params = runner.prior_params(record)
+        hist = params["loss_history"]
+        # the loss of the returned policy (the iterate ES selected), and of θ_0
+        es_final.append(hist[np.arange(hist.shape[0]), params["selected"]].copy())
         es_initial.append(hist[:, 0].copy())
     n_rollouts = sum(_unit_rollouts(u, results[u.key]) for u in units)
     n_rollouts += sum(_unit_rollouts(u, base_results[u.key]) for u in baseline_units)

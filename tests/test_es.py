@@ -137,3 +137,22 @@ def test_bad_evaluate_output_is_rejected():
         train_es(lambda t, e: np.full((len(t), len(e)), 2.0), ENVS, np.zeros(3), seed=0)
     with pytest.raises(InvalidInputError, match="empty"):
         train_es(quadratic_costs, [], np.zeros(3), seed=0)
+
+
+def test_select_best_returns_the_iterate_with_the_lowest_dataset_loss():
+    """A huge step overshoots: "best" returns the best μ_t seen, "last" the final iterate."""
+    envs = ENVS
+    theta0 = np.full(3, 0.5)
+    common = {"iterations": 12, "pairs": 3, "sigma": 0.2, "learning_rate": 3.0}
+    best = train_es(quadratic_costs, envs, theta0, seed=1, config=ESConfig(**common))
+    last = train_es(quadratic_costs, envs, theta0, seed=1, config=ESConfig(**common, select="last"))
+    history = best.loss_history
+    assert np.array_equal(history, last.loss_history)  # same run, only the output differs
+    assert best.final_loss == history.min()
+    assert best.selected == max(np.flatnonzero(history == history.min()))
+    expected = quadratic_costs(best.mean[None, :], envs).mean()
+    assert expected == pytest.approx(history.min(), abs=1e-15)
+    assert last.selected == len(history) - 1
+    assert last.final_loss == history[-1]  # last is the final iterate...
+    assert quadratic_costs(last.mean[None, :], envs).mean() == pytest.approx(history[-1])
+    assert last.final_loss > best.final_loss  # ...which the overshoot made worse

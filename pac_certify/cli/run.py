@@ -15,7 +15,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ..errors import InvalidInputError
 from ._documents import render_documents
 from ._output import emit_json, fmt
 
@@ -92,81 +91,22 @@ class _Progress:
             bar.close()
 
 
-def _config(args: argparse.Namespace):
-    import simulators
-
-    from ..config import load_toml, merge_overrides, parse_override, resolve_config
-
-    user = load_toml(args.config) if args.config else {}
-    source = args.config or "config"
-    if not isinstance(user.get("task", ""), str):
-        raise InvalidInputError(f"task in {source} must be a string")
-    name = args.task or user.get("task")
-    if not name:
-        raise InvalidInputError("no task given: pass --task NAME or a CONFIG.toml with task = ...")
-    overrides = merge_overrides([parse_override(item) for item in args.overrides])
-    cli: dict[str, Any] = {"task": name}
-    if args.preset:
-        cli["preset"] = args.preset
-    execution = {
-        key: value
-        for key, value in (
-            ("backend", args.backend),
-            ("workers", args.workers),
-            ("scheduler", args.scheduler),
-        )
-        if value is not None
-    }
-    if execution:
-        cli["execution"] = execution
-    task = simulators.make(name)  # presets come from the task; built with default arguments
-    try:
-        presets = task.presets()
-    finally:
-        task.close()
-    return resolve_config(
-        user, presets=presets, overrides=merge_overrides([overrides, cli]), source=source
-    )
-
-
 def run(args: argparse.Namespace) -> int:
-    from .. import __version__
-    from ..executors import RegisteredTask, make_executor
-    from ..pipeline import run_pipeline
-    from ..store import RunStore
+    from ..experiment import experiment_config, run_experiment
 
     start = time.perf_counter()
-    config = _config(args)
-    progress = _Progress(args.quiet or args.json)
-    execution = config["execution"]
-    store = RunStore(
-        args.out,
-        config_hash=config.hash,
-        identity=config.identity(),
-        config_toml=config.to_toml(),
-        version=__version__,
+    config = experiment_config(
+        args.task,
+        preset=args.preset,
+        config_path=args.config,
+        overrides=args.overrides,
+        execution={"backend": args.backend, "workers": args.workers, "scheduler": args.scheduler},
     )
+    progress = _Progress(args.quiet or args.json)
     try:
-        progress.log(
-            f"task {config['task']!r}"
-            + (f" preset {config['preset']!r}" if config["preset"] else "")
-            + f", config {config.hash[:12]}, run folder {args.out}"
-        )
-        with make_executor(
-            execution["backend"], workers=execution["workers"], scheduler=execution["scheduler"]
-        ) as executor:
-            progress.log(f"backend {executor.name} with {executor.workers} worker(s)")
-            result = run_pipeline(
-                config,
-                task_factory=RegisteredTask.of(config["task"], config["task_params"]),
-                executor=executor,
-                store=store,
-                progress=progress,
-                log=progress.log,
-            )
+        result = run_experiment(config, args.out, progress=progress, log=progress.log)
     finally:
         progress.close()
-        store.close()
     documents = render_documents(result.certificate, Path(args.out))
     elapsed = time.perf_counter() - start
     summary = result.summary() | {"elapsed": elapsed, "documents": [str(p) for p in documents]}
