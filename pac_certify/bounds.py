@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from . import _binomial, _kl
+from ._json import json_native
 from ._sums import EXACT_SUM_MAX, sum_with_error
 from ._validate import (
     as_float_array,
@@ -94,16 +95,6 @@ _round_up = _kl.round_up
 # ----------------------------------------------------------------------------- results
 
 
-def _json_native(value: Any) -> Any:
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    return value
-
-
 @dataclass(frozen=True)
 class BoundResult:
     """One certified bound and what it rests on (scipy.stats-style result object).
@@ -157,8 +148,8 @@ class BoundResult:
             "theorem": self.theorem,
             "delta": float(self.delta),
             "vacuous": bool(self.vacuous),
-            "inputs": {k: _json_native(v) for k, v in self.inputs.items()},
-            "details": {k: _json_native(v) for k, v in self.details.items()},
+            "inputs": {k: json_native(v) for k, v in self.inputs.items()},
+            "details": {k: json_native(v) for k, v in self.details.items()},
         }
 
 

@@ -17,29 +17,13 @@ from decimal import ROUND_CEILING, ROUND_FLOOR, Decimal
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from ._json import json_native
 from .errors import InvalidInputError
 
 __all__ = ["SCHEMA_VERSION", "Certificate", "guarantee_sentence", "load_certificate"]
 
 SCHEMA_VERSION = "1.0"
 KNOWN_SCHEMA_VERSIONS = ("1.0",)
-
-
-def _plain(value: Any) -> Any:
-    """JSON-native copy: numpy → Python, tuples → lists, mappings → dicts; NaN/inf → None."""
-    if isinstance(value, Mapping):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
-    if isinstance(value, np.generic):
-        return _plain(value.item())
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def guarantee_sentence(
@@ -128,7 +112,7 @@ class Certificate:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-native dict (key order fixed, so serialisation is byte-reproducible)."""
-        return _plain(asdict(self))
+        return json_native(asdict(self))
 
     def to_json(self, path: str | Path | None = None, *, indent: int = 2) -> str:
         """Serialise; write to ``path`` when given. Same certificate → same bytes."""
