@@ -111,6 +111,7 @@ def bench_images(tasks, envs, n_positions: int) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="smaller batches (~20 s)")
+    parser.add_argument("--json", action="store_true", help="print the raw numbers as JSON")
     args = parser.parse_args()
     size, n_a, n_p, n_img = (8, 20, 4, 40) if args.quick else (16, 50, 10, 200)
     analytic, pybullet = DroneTask(backend="analytic"), DroneTask(backend="pybullet")
@@ -129,7 +130,37 @@ def main() -> None:
         "targets": {"pybullet_rollouts_per_s": 18, "analytic_rollouts_per_s": 150, "ratio": 6},
     }
     pybullet.close()
-    print(json.dumps(report, indent=2))
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return
+    print_table(report)
+
+
+def print_table(report: dict) -> None:
+    """The benchmark as a table: per policy family, rollouts/s per backend and their ratio."""
+    targets = report["targets"]
+    print(
+        f"{'policies':<10} {'backend':<10} {'rollouts/s':>11} {'steps/rollout':>14} {'target':>8}"
+    )
+    for family, row in report["rollouts"].items():
+        for backend in ("analytic", "pybullet"):
+            r = row[backend]
+            target = targets[f"{backend}_rollouts_per_s"]
+            print(
+                f"{family:<10} {backend:<10} {r['rollouts_per_s']:>11.1f} "
+                f"{r['steps_per_rollout']:>14.2f} {'>= ' + str(target):>8}"
+            )
+        same = "identical" if row["costs_identical_on_common_envs"] else "DIFFERENT"
+        print(
+            f"{family:<10} {'ratio':<10} {row['ratio_rollouts_per_s']:>10.1f}x "
+            f"{'':>14} {'>= ' + str(targets['ratio']) + 'x':>8}   costs {same}"
+        )
+    images = report["images"]
+    print(
+        f"depth images/s: analytic {images['analytic_images_per_s']:.0f}, pybullet "
+        f"{images['pybullet_images_per_s']:.0f} (raw TinyRenderer "
+        f"{images['pybullet_raw_tinyrenderer_images_per_s']:.0f}), ratio {images['ratio']:.1f}x"
+    )
 
 
 if __name__ == "__main__":
