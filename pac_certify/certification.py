@@ -380,6 +380,11 @@ def _inputs(matrix: CostMatrix, inputs: Mapping[str, Any] | None) -> dict[str, A
     }
     if matrix.source is not None:
         record["costs"].update({"path": matrix.source, "sha256": matrix.source_sha256})
+    return _merge_inputs(record, inputs)
+
+
+def _merge_inputs(record: dict[str, Any], inputs: Mapping[str, Any] | None) -> dict[str, Any]:
+    """``record`` with the caller's ``inputs`` merged in (tables merge key by key)."""
     for key, value in (inputs or {}).items():
         record[key] = record.get(key, {}) | dict(value) if isinstance(value, Mapping) else value
     return record
@@ -454,6 +459,7 @@ def certify_sampled(
     comparisons: Mapping[str, Any] | None = None,
     provenance: Mapping[str, Any] | None = None,
     created: str | None = None,
+    inputs: Mapping[str, Any] | None = None,
 ) -> Certificate:
     """Certify a continuous posterior P from L policies sampled from it (Ren et al. 2020 style).
 
@@ -468,7 +474,8 @@ def certify_sampled(
     ``validation_costs`` (L′×N_test) are sampled policies on held-out environments. First the sample
     convergence bound (Langford & Caruana 2002) bounds the exact empirical cost C_S(P) with
     probability ≥ 1 − δ′ over the policy samples, then the PAC-Bayes bound is applied at δ:
-    the guarantee holds with probability ≥ 1 − δ − δ′.
+    the guarantee holds with probability ≥ 1 − δ − δ′. ``inputs`` (file paths and hashes) are
+    merged into the recorded ``inputs`` as in ``certify``.
     """
     matrix = as_cost_matrix(sampled_costs, name="sampled_costs")
     delta = float(check_delta(delta))
@@ -520,7 +527,9 @@ def certify_sampled(
         solver={"name": "none", "status": "sampled posterior", "iterations": 0},
         diagnostics={"warnings": [], "n_samples": n_samples, "per_env_draws": per_env_draws},
         created=created or utc_now(),
-        inputs={"costs": {"content_sha256": matrix.sha256, "shape": [n_samples, n]}},
+        inputs=_merge_inputs(
+            {"costs": {"content_sha256": matrix.sha256, "shape": [n_samples, n]}}, inputs
+        ),
         sampled={
             "n_samples": n_samples,
             "n_sampled_policies": matrix.m,

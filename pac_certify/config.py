@@ -16,6 +16,17 @@ task's ``sample_generated`` (listed in ``Task.generator_defaults``); ``task_para
 constructor arguments. ``presets()`` is called on a task built with default arguments, so the
 constructor must be cheap (no simulator started before the first rollout).
 
+Prior policies (``[prior] policy``): ``"point"`` (default) makes prior policy i the ES mean μ_i
+and certifies the posterior over those m fixed policies exactly from the m×N cost matrix;
+``"gaussian"`` makes it the ES search distribution N(μ_i, diag σ_i²) (the paper's grasp example,
+§V-B) and certifies the mixture posterior Σ q_i N(μ_i, σ_i²) with the sampled bound
+(``pac_certify.gaussian_prior``). Keys used only in gaussian mode (ignored, but part of the run's
+identity, in point mode): ``prior.draws`` (draws per (policy, environment) averaged in the cost
+matrix that chooses q), ``certify.delta_prime`` (δ′ of the sample-convergence step; the guarantee
+then holds with probability ≥ 1 − δ − δ′), ``certify.posterior_draws`` (R: independent posterior
+draws per real environment for the bound) and ``certify.validation_draws`` (L′: per held-out
+environment, for validation).
+
 ``RunConfig.hash`` is the SHA-256 of the canonical JSON of the resolved config *without*
 ``execution.backend``, ``execution.workers`` and ``execution.scheduler``: those only decide where
 the work runs and provably do not change any number (the results are bitwise identical on every
@@ -58,6 +69,7 @@ BACKENDS = ("serial", "process", "dask", "ray")
 OBJECTIVES = ("kl", "quadratic", "mcallester")
 SOLVERS = ("exact", "rep")
 OPTIMIZERS = ("adam", "sgd")
+PRIOR_POLICIES = ("point", "gaussian")
 # keys that choose *where* the work runs; excluded from the run's identity hash
 EXECUTION_ONLY = ("backend", "workers", "scheduler")
 _MAX_INT = 2**63 - 1
@@ -67,7 +79,7 @@ DEFAULTS: dict[str, Any] = {
     "preset": "",
     "task_params": {},
     "generator": {},
-    "prior": {"m": 50, "l": 50, "seed": 0},
+    "prior": {"m": 50, "l": 50, "seed": 0, "policy": "point", "draws": 1},
     "es": {
         "iterations": 100,
         "pairs": 8,
@@ -78,7 +90,14 @@ DEFAULTS: dict[str, Any] = {
         "min_sigma": 0.001,
     },
     "real": {"n_envs": 980, "n_test": 1000, "seed": 1},
-    "certify": {"delta": 0.01, "objective": "kl", "solver": "exact"},
+    "certify": {
+        "delta": 0.01,
+        "objective": "kl",
+        "solver": "exact",
+        "delta_prime": 0.001,
+        "posterior_draws": 10,
+        "validation_draws": 1,
+    },
     "baseline": {"enabled": True, "prior_fraction": 0.5},
     "sweep": {"generator": {}, "n_envs": []},
     "execution": {"backend": "process", "workers": 0, "scheduler": "", "chunk_size": 64},
@@ -210,7 +229,13 @@ SCHEMA: dict[str, Any] = {
     "preset": _str,
     "task_params": _free_table,
     "generator": _free_table,
-    "prior": {"m": _int(1, 1_000_000), "l": _int(1, 10_000_000), "seed": _int(0)},
+    "prior": {
+        "m": _int(1, 1_000_000),
+        "l": _int(1, 10_000_000),
+        "seed": _int(0),
+        "policy": _choice(*PRIOR_POLICIES),
+        "draws": _int(1, 100_000),
+    },
     "es": {
         "iterations": _int(0, 10_000_000),
         "pairs": _int(1, 1_000_000),
@@ -225,6 +250,9 @@ SCHEMA: dict[str, Any] = {
         "delta": _float(0.0, 1.0, open_hi=True),
         "objective": _choice(*OBJECTIVES),
         "solver": _choice(*SOLVERS),
+        "delta_prime": _float(0.0, 1.0, open_hi=True),
+        "posterior_draws": _int(1, 100_000),
+        "validation_draws": _int(1, 100_000),
     },
     "baseline": {"enabled": _bool, "prior_fraction": _float(0.0, 1.0, open_hi=True)},
     "sweep": {"generator": _sweep_generator, "n_envs": _int_list(1)},
@@ -369,6 +397,13 @@ def _check_consistency(cfg: dict[str, Any]) -> dict[str, Any]:
     if es["min_sigma"] > es["sigma"]:
         raise InvalidInputError(
             f"es.min_sigma ({es['min_sigma']!r}) must not exceed es.sigma ({es['sigma']!r})"
+        )
+    cert = cfg["certify"]
+    if cfg["prior"]["policy"] == "gaussian" and not cert["delta"] + cert["delta_prime"] < 1.0:
+        raise InvalidInputError(
+            f"certify.delta + certify.delta_prime must be < 1 with prior.policy = 'gaussian' "
+            f"(the guarantee holds with probability 1 - delta - delta_prime), got "
+            f"{cert['delta']!r} + {cert['delta_prime']!r}"
         )
     if cfg["baseline"]["enabled"]:
         frac = cfg["baseline"]["prior_fraction"]

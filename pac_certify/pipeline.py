@@ -31,6 +31,7 @@ held-out environment j ``(3, j)``; the baseline's dataset i at N uses ``(4, N, i
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -44,6 +45,7 @@ from .config import RunConfig
 from .errors import InvalidInputError
 from .es import ESConfig, train_es
 from .executors import Executor, cached_task
+from .gaussian_prior import GaussianMixture, component_draws
 from .store import RunStore, json_sha256, npz_bytes, read_npz_bytes, sha256_bytes, utc_now
 
 __all__ = [
@@ -60,10 +62,28 @@ __all__ = [
 ]
 
 SEED_DATASET, SEED_ES, SEED_REAL, SEED_TEST, SEED_BASELINE_DATA, SEED_BASELINE_ES = range(6)
+# prior.policy = "gaussian": draws of the prior policies (the matrix that chooses q) and the
+# fresh draws from each chosen posterior, each in its own domain
+(
+    SEED_PRIOR_DRAWS_REAL,
+    SEED_PRIOR_DRAWS_TEST,
+    SEED_POSTERIOR_REAL,
+    SEED_POSTERIOR_TEST,
+    SEED_BASELINE_PRIOR_DRAWS,
+    SEED_BASELINE_POSTERIOR_REAL,
+    SEED_BASELINE_POSTERIOR_TEST,
+) = range(6, 13)
 SEED_SCHEME = (
     "dataset i env j: SeedSequence(prior.seed, (0, i, j)); ES i: (prior.seed, (1, i)); "
     "real env j: (real.seed, (2, j)); held-out env j: (real.seed, (3, j)); "
     "baseline at N, dataset i: (real.seed, (4, N, i)); its ES: (real.seed, (5, N, i))"
+)
+SEED_SCHEME_GAUSSIAN = (
+    "prior.policy = gaussian: draws of prior i on real env j: (real.seed, (6, i, j)), on held-out "
+    "env j: (real.seed, (7, i, j)); fresh posterior draws for generator point p at N, repetition "
+    "r, real env j: (real.seed, (8, p, N, r, j)), held-out env j: (real.seed, (9, p, N, r, j)); "
+    "baseline at N: prior draws (real.seed, (10, N, i, j)), posterior draws on real env j "
+    "(real.seed, (11, N, r, j)), on held-out env j (real.seed, (12, N, r, j))"
 )
 
 Progress = Callable[[str, int, int], None]
@@ -103,7 +123,25 @@ class EvalUnit:
     envs: tuple[Any, ...]
 
 
-def run_unit(unit: ESUnit | EvalUnit) -> dict[str, np.ndarray]:
+@dataclass(frozen=True)
+class DrawUnit:
+    """Costs of explicit (policy draw, environment) pairs: row k is ``params[k]`` on ``envs[k]``.
+
+    Used with Gaussian prior policies: draws of a prior policy, or fresh draws from a mixture
+    posterior (``components[k]`` is the mixture component row k was drawn from).
+    """
+
+    key: str
+    task: Callable[[], Any]
+    params: np.ndarray  # k × d
+    envs: tuple[Any, ...]  # k
+    components: np.ndarray  # k, int64
+
+
+Unit = ESUnit | EvalUnit | DrawUnit
+
+
+def run_unit(unit: Unit) -> dict[str, np.ndarray]:
     """Execute one unit (in any worker process); the task is built there from its factory."""
     task = cached_task(unit.task)
     if isinstance(unit, ESUnit):
@@ -118,6 +156,15 @@ def run_unit(unit: ESUnit | EvalUnit) -> dict[str, np.ndarray]:
             "population_loss": np.asarray(res.population_loss),
             "n_rollouts": np.array(res.n_rollouts, dtype=np.int64),
         }
+    if isinstance(unit, DrawUnit):
+        costs = np.asarray(task.rollout_pairs(unit.params, list(unit.envs)), dtype=np.float64)
+        if costs.shape != (len(unit.envs),):
+            raise InvalidInputError(
+                f"task.rollout_pairs returned shape {costs.shape}, expected ({len(unit.envs)},)"
+            )
+        if not (np.isfinite(costs).all() and (costs >= 0).all() and (costs <= 1).all()):
+            raise InvalidInputError("task.rollout_pairs returned costs outside [0, 1]")
+        return {"costs": costs, "params": unit.params, "components": unit.components}
     costs = np.asarray(task.evaluate(unit.params[None, :], list(unit.envs)), dtype=np.float64)
     if costs.shape != (1, len(unit.envs)):
         raise InvalidInputError(
@@ -129,9 +176,21 @@ def run_unit(unit: ESUnit | EvalUnit) -> dict[str, np.ndarray]:
     return {"costs": costs}
 
 
-def _looks_done(unit: ESUnit | EvalUnit, arrays: Mapping[str, np.ndarray], dim: int) -> bool:
-    """A stored unit's arrays have the shapes this unit produces (else: recompute it)."""
+def _looks_done(unit: Unit, arrays: Mapping[str, np.ndarray], dim: int) -> bool:
+    """A stored unit's arrays have the shapes this unit produces (else: recompute it).
+
+    A ``DrawUnit`` must also have been computed for exactly the same draws (bitwise), so a
+    stored result is never reused for other policy parameters.
+    """
     try:
+        if isinstance(unit, DrawUnit):
+            costs = arrays["costs"]
+            return (
+                costs.shape == (len(unit.envs),)
+                and bool(((costs >= 0) & (costs <= 1)).all())
+                and np.array_equal(arrays["params"], unit.params)
+                and np.array_equal(arrays["components"], unit.components)
+            )
         if isinstance(unit, ESUnit):
             t = unit.es.iterations
             return (
@@ -160,8 +219,10 @@ class BaselineCosts:
     n_envs: int
     n_prior: int
     costs: np.ndarray  # m × (n_envs − n_prior), on S[n_prior:n_envs]
-    test_costs: np.ndarray  # m × n_test
+    test_costs: np.ndarray | None  # m × n_test (None with Gaussian priors: posterior draws)
     prior_sha256: str
+    means: np.ndarray | None = None  # m × d, its prior policies (ES means)
+    stds: np.ndarray | None = None  # m × d, the ES stds (Gaussian prior policies)
 
 
 @dataclass(frozen=True)
@@ -170,8 +231,10 @@ class CostTables:
 
     generator_points: tuple[dict[str, Any], ...]
     n_envs_values: tuple[int, ...]
-    real_costs: tuple[np.ndarray, ...]  # per generator point: m × N_max
-    test_costs: tuple[np.ndarray, ...]  # per generator point: m × n_test
+    # per generator point: m × N_max and m × n_test; with Gaussian prior policies each entry is
+    # the mean cost of prior.draws draws of the policy (used to choose q, never for the bound)
+    real_costs: tuple[np.ndarray, ...]
+    test_costs: tuple[np.ndarray, ...]
     initial_real_costs: np.ndarray  # the untrained policy θ_0 on the N_max real envs
     initial_test_costs: np.ndarray
     baseline: tuple[BaselineCosts, ...]
@@ -184,6 +247,9 @@ class CostTables:
     n_rollouts_computed: int  # rollouts computed in this session
     timings: dict[str, float] = field(default_factory=dict)
     units: dict[str, int] = field(default_factory=dict)
+    prior_policy: str = "point"  # "point": costs of μ_i; "gaussian": draws of N(μ_i, σ_i²)
+    prior_means: tuple[np.ndarray, ...] = ()  # per generator point: m × d
+    prior_stds: tuple[np.ndarray, ...] = ()
 
 
 # --------------------------------------------------------------------------- the pipeline
@@ -211,7 +277,7 @@ class _Runner:
         self.rollouts_computed = 0
         self.compute_seconds = 0.0
 
-    def run_units(self, phase: str, units: Sequence[ESUnit | EvalUnit]) -> dict[str, Any]:
+    def run_units(self, phase: str, units: Sequence[Unit]) -> dict[str, Any]:
         results: dict[str, Any] = {}
         pending = []
         for unit in units:
@@ -358,6 +424,84 @@ class _Runner:
             for c, (a, b) in enumerate(_chunks(len(envs), size))
         ]
 
+    def prior_draw_units(
+        self,
+        prefix: str,
+        means: np.ndarray,
+        stds: np.ndarray,
+        envs: Sequence[Any],
+        *,
+        first_env: int,
+        seed_key: tuple[int, ...],
+    ) -> list[DrawUnit]:
+        """``prior.draws`` draws of each Gaussian prior policy i on each env (chunked like
+        ``eval_units``); draw d of policy i on env j (global index ``first_env + j``) comes
+        from ``SeedSequence(real.seed, (*seed_key, i, first_env + j))``."""
+        size = self.config["execution"]["chunk_size"]
+        draws = self.config["prior"]["draws"]
+        seed = self.config["real"]["seed"]
+        units = []
+        for i in range(means.shape[0]):
+            for c, (a, b) in enumerate(_chunks(len(envs), size)):
+                params = np.concatenate(
+                    [
+                        component_draws(
+                            means[i], stds[i], draws, entropy=seed, spawn_key=(*seed_key, i, j)
+                        )
+                        for j in range(first_env + a, first_env + b)
+                    ]
+                )
+                pair_envs = tuple(env for env in envs[a:b] for _ in range(draws))
+                components = np.full(len(pair_envs), i, dtype=np.int64)
+                units.append(
+                    DrawUnit(f"{prefix}/{i}/{c}", self.factory, params, pair_envs, components)
+                )
+        return units
+
+    def posterior_draw_units(
+        self,
+        prefix: str,
+        mixture: GaussianMixture,
+        envs: Sequence[Any],
+        rows: int,
+        *,
+        first_env: int,
+        seed_key: tuple[int, ...],
+    ) -> list[DrawUnit]:
+        """Fresh draws from the mixture posterior: ``rows`` independent draws per env, row r on
+        env j from ``SeedSequence(real.seed, (*seed_key, r, first_env + j))``."""
+        size = self.config["execution"]["chunk_size"]
+        seed = self.config["real"]["seed"]
+        units = []
+        for r in range(rows):
+            for c, (a, b) in enumerate(_chunks(len(envs), size)):
+                drawn = [
+                    mixture.draw(entropy=seed, spawn_key=(*seed_key, r, j))
+                    for j in range(first_env + a, first_env + b)
+                ]
+                units.append(
+                    DrawUnit(
+                        f"{prefix}/{r}/{c}",
+                        self.factory,
+                        np.stack([z for _, z in drawn]),
+                        tuple(envs[a:b]),
+                        np.array([i for i, _ in drawn], dtype=np.int64),
+                    )
+                )
+        return units
+
+    @staticmethod
+    def gather_draws(
+        results: Mapping[str, Any], prefix: str, m: int, n: int, size: int, draws: int
+    ) -> np.ndarray:
+        """The m×n matrix of ``prior_draw_units``: each entry the mean of its ``draws`` costs."""
+        out = np.empty((m, n))
+        for i in range(m):
+            for c, (a, b) in enumerate(_chunks(n, size)):
+                costs = results[f"{prefix}/{i}/{c}"]["costs"].reshape(b - a, draws)
+                out[i, a:b] = [math.fsum(row) / draws for row in costs.tolist()]
+        return out
+
     @staticmethod
     def gather(results: Mapping[str, Any], prefix: str, m: int, n: int, size: int) -> np.ndarray:
         out = np.empty((m, n))
@@ -392,7 +536,7 @@ class _Runner:
         return setups
 
 
-def _unit_rollouts(unit: ESUnit | EvalUnit, out: Mapping[str, np.ndarray]) -> int:
+def _unit_rollouts(unit: Unit, out: Mapping[str, np.ndarray]) -> int:
     if isinstance(unit, ESUnit):
         return int(out["n_rollouts"])
     return len(unit.envs)
@@ -422,11 +566,20 @@ def compute_costs(
 
     ``task_factory`` is a picklable zero-argument callable returning the task (e.g.
     ``executors.RegisteredTask.of(name, params)``); it is called once per worker process.
+    With ``prior.policy = "gaussian"`` the matrices hold draws of the Gaussian prior policies
+    (``prior.draws`` per entry, averaged) instead of costs of their means.
     """
     if store.config_hash != config.hash:
         raise InvalidInputError("the run folder belongs to another config")
-    t0 = time.perf_counter()
     runner = _Runner(config, task_factory, executor, store, progress, log)
+    return _compute_costs(runner)
+
+
+def _compute_costs(runner: _Runner) -> CostTables:
+    config, store = runner.config, runner.store
+    gaussian = config["prior"]["policy"] == "gaussian"
+    draws = config["prior"]["draws"]
+    t0 = time.perf_counter()
     points = config.generator_points()
     _check_generator_keys(runner.task, points)
     m, size = config["prior"]["m"], config["execution"]["chunk_size"]
@@ -441,12 +594,24 @@ def compute_costs(
     timings["sample_real"] = time.perf_counter() - t1
 
     t2 = time.perf_counter()
-    params = [runner.prior_params(record)["mean"] for record in prior["points"]]
+    frozen = [runner.prior_params(record) for record in prior["points"]]
+    means = [f["mean"] for f in frozen]
+    stds = [f["std"] for f in frozen]
     theta0 = np.asarray(runner.task.initial_params(), dtype=np.float64)[None, :]
-    units: list[ESUnit | EvalUnit] = []
-    for p, mean in enumerate(params):
-        units += runner.eval_units(f"costs/p{p}/real", mean, real_specs)
-        units += runner.eval_units(f"costs/p{p}/test", mean, test_specs)
+    units: list[Unit] = []
+    for p, mean in enumerate(means):
+        if gaussian:
+            units += runner.prior_draw_units(
+                f"draws/costs/p{p}/real", mean, stds[p], real_specs,
+                first_env=0, seed_key=(SEED_PRIOR_DRAWS_REAL,),
+            )  # fmt: skip
+            units += runner.prior_draw_units(
+                f"draws/costs/p{p}/test", mean, stds[p], test_specs,
+                first_env=0, seed_key=(SEED_PRIOR_DRAWS_TEST,),
+            )  # fmt: skip
+        else:
+            units += runner.eval_units(f"costs/p{p}/real", mean, real_specs)
+            units += runner.eval_units(f"costs/p{p}/test", mean, test_specs)
     units += runner.eval_units("costs/initial/real", theta0, real_specs)
     units += runner.eval_units("costs/initial/test", theta0, test_specs)
     setups = runner.baseline_setup(real_specs) if config["baseline"]["enabled"] else []
@@ -456,12 +621,20 @@ def compute_costs(
     timings["real_costs"] = time.perf_counter() - t2
 
     t3 = time.perf_counter()
-    baseline_units: list[ESUnit | EvalUnit] = []
+    baseline_units: list[Unit] = []
     for setup in setups:
         n, n_prior = setup["n_envs"], setup["n_prior"]
         rows = [results[u.key] for u in setup["es_units"]]
         setup["mean"] = np.stack([r["mean"] for r in rows])
-        setup["sha256"] = sha256_bytes(npz_bytes({"mean": setup["mean"]}))
+        setup["std"] = np.stack([r["std"] for r in rows])
+        frozen_arrays = {"mean": setup["mean"]} | ({"std": setup["std"]} if gaussian else {})
+        setup["sha256"] = sha256_bytes(npz_bytes(frozen_arrays))
+        if gaussian:  # its posterior's held-out cost comes from fresh posterior draws
+            baseline_units += runner.prior_draw_units(
+                f"draws/baseline/N{n}/real", setup["mean"], setup["std"], real_specs[n_prior:n],
+                first_env=n_prior, seed_key=(SEED_BASELINE_PRIOR_DRAWS, n),
+            )  # fmt: skip
+            continue
         baseline_units += runner.eval_units(
             f"baseline/N{n}/real", setup["mean"], real_specs[n_prior:n]
         )
@@ -469,25 +642,29 @@ def compute_costs(
     base_results = runner.run_units("baseline costs", baseline_units)
     timings["baseline_costs"] = time.perf_counter() - t3
 
+    def table(results_: Mapping[str, Any], prefix: str, n: int) -> np.ndarray:
+        if gaussian:
+            return runner.gather_draws(results_, f"draws/{prefix}", m, n, size, draws)
+        return runner.gather(results_, prefix, m, n, size)
+
     baseline = tuple(
         BaselineCosts(
             n_envs=s["n_envs"],
             n_prior=s["n_prior"],
-            costs=runner.gather(
-                base_results, f"baseline/N{s['n_envs']}/real", m, s["n_envs"] - s["n_prior"], size
-            ),
-            test_costs=runner.gather(
-                base_results, f"baseline/N{s['n_envs']}/test", m, n_test, size
-            ),
+            costs=table(base_results, f"baseline/N{s['n_envs']}/real", s["n_envs"] - s["n_prior"]),
+            test_costs=None
+            if gaussian
+            else runner.gather(base_results, f"baseline/N{s['n_envs']}/test", m, n_test, size),
             prior_sha256=s["sha256"],
+            means=s["mean"],
+            stds=s["std"],
         )
         for s in setups
     )
     es_final, es_initial = [], []
-    for record in prior["points"]:
-        hist = runner.prior_params(record)["loss_history"]
-        es_final.append(hist[:, -1].copy())
-        es_initial.append(hist[:, 0].copy())
+    for f in frozen:
+        es_final.append(f["loss_history"][:, -1].copy())
+        es_initial.append(f["loss_history"][:, 0].copy())
     n_rollouts = sum(_unit_rollouts(u, results[u.key]) for u in units)
     n_rollouts += sum(_unit_rollouts(u, base_results[u.key]) for u in baseline_units)
     n_rollouts += int(m * len(points) * _es_rollouts(runner.es, config["prior"]["l"]))
@@ -499,12 +676,8 @@ def compute_costs(
     return CostTables(
         generator_points=tuple(dict(p) for p in points),
         n_envs_values=tuple(config.n_envs_values()),
-        real_costs=tuple(
-            runner.gather(results, f"costs/p{p}/real", m, n_max, size) for p in range(len(points))
-        ),
-        test_costs=tuple(
-            runner.gather(results, f"costs/p{p}/test", m, n_test, size) for p in range(len(points))
-        ),
+        real_costs=tuple(table(results, f"costs/p{p}/real", n_max) for p in range(len(points))),
+        test_costs=tuple(table(results, f"costs/p{p}/test", n_test) for p in range(len(points))),
         initial_real_costs=runner.gather(results, "costs/initial/real", 1, n_max, size)[0],
         initial_test_costs=runner.gather(results, "costs/initial/test", 1, n_test, size)[0],
         baseline=baseline,
@@ -521,6 +694,9 @@ def compute_costs(
             "reused": stats.reused,
             "corrupt": len(stats.corrupt),
         },
+        prior_policy=config["prior"]["policy"],
+        prior_means=tuple(means),
+        prior_stds=tuple(stds),
     )
 
 
@@ -537,7 +713,9 @@ class SweepPoint:
 
     ``bound`` and ``test_cost`` are ours (generative-model prior, all N envs for the bound);
     ``baseline_*`` are the data-splitting baseline's at the same N (``None`` when disabled).
-    Each bound holds at level δ on its own; choosing the best cell after the fact is not covered.
+    Each bound holds on its own with probability ≥ 1 − ``delta`` (δ with fixed prior policies,
+    δ + δ′ with Gaussian ones, each cell then certified from its own fresh posterior draws);
+    choosing the best cell after the fact is not covered.
     """
 
     generator: dict[str, Any]
@@ -546,12 +724,15 @@ class SweepPoint:
     emp_cost: float
     kl: float
     prior_bound: float  # the bound of the uniform prior itself (q = q0, KL = 0): what q gains
-    test_cost: float | None  # held-out cost of the posterior q (Σ_i q_i mean_j C_test[i, j])
+    # held-out cost of the posterior q: Σ_i q_i mean_j C_test[i, j] (fixed prior policies), or
+    # the mean of fresh posterior draws on the held-out envs (Gaussian prior policies)
+    test_cost: float | None
     prior_test_cost: float | None  # held-out cost of the uniform prior q0
     best_prior_test_cost: float | None  # held-out cost of the single best prior policy
     baseline_bound: float | None = None
     baseline_emp_cost: float | None = None
     baseline_test_cost: float | None = None
+    delta: float | None = None  # total δ of this cell's bounds
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -597,8 +778,10 @@ def _comparisons(
             "parameter": parameter,
             "rows": rows,
             "note": (
-                "every sweep cell is a separate certificate at level delta; picking the best "
-                "cell after seeing the results is not covered by any of them"
+                "every sweep cell is a separate certificate at its own level delta (with "
+                "Gaussian prior policies: delta + delta_prime, from its own fresh posterior "
+                "draws); picking the best cell after seeing the results is not covered by any "
+                "of them"
             ),
         },
         "initial_policy": {
@@ -631,6 +814,9 @@ class RunResult:
     rollouts_per_s: float | None
     units: dict[str, int]
     tables: CostTables = field(repr=False)
+    sampled_costs: np.ndarray | None = None  # R×N fresh posterior draws (Gaussian priors)
+    sampled_test_costs: np.ndarray | None = None  # L′×N_test on the held-out envs
+    figures: tuple[str, ...] = ()  # run-folder paths of the task's pictures
 
     @property
     def bound(self) -> float:
@@ -660,6 +846,11 @@ class RunResult:
             "bound": self.bound,
             "bound_kind": self.certificate.bound_kind,
             "delta": self.certificate.delta,
+            "delta_split": dict(self.certificate.delta_split),
+            "prior_policy": self.tables.prior_policy,
+            "posterior_draws": None
+            if self.sampled_costs is None
+            else int(self.sampled_costs.shape[0]),
             "n_envs": self.certificate.n_envs,
             "m": self.certificate.m,
             "emp_cost": self.certificate.emp_cost,
@@ -676,6 +867,7 @@ class RunResult:
             "n_rollouts_computed": self.n_rollouts_computed,
             "rollouts_per_s": self.rollouts_per_s,
             "units": dict(self.units),
+            "figures": list(self.figures),
         }
 
 
@@ -705,26 +897,153 @@ def run_pipeline(
     The main certificate is for the first generator setting (``[generator]``) at N =
     ``real.n_envs``, with the held-out costs as validation and the sweep and baseline tables as
     ``comparisons``. Writes ``costs.npy``, ``costs_test.npy``, ``certificate.json`` and
-    ``result.json`` into the run folder. Guarantee (Theorem 2 of the paper): with probability
-    ≥ 1 − δ over the N real environments, the posterior's expected cost is ≤ the bound, because
-    the prior (datasets, ES seeds, parameters) was frozen and hashed before S was sampled.
-    """
-    from . import bounds
-    from .certification import certify, data_splitting_baseline
-    from .posterior import optimize_posterior
+    ``result.json`` into the run folder, and the task's pictures (``Task.illustrate``) under
+    ``figures/``.
 
-    tables = compute_costs(
-        config,
-        task_factory=task_factory,
-        executor=executor,
-        store=store,
-        progress=progress,
-        log=log,
-    )
+    Guarantee with ``prior.policy = "point"`` (Theorem 2 of the paper): with probability ≥ 1 − δ
+    over the N real environments, the posterior's expected cost is ≤ the bound, because the prior
+    (datasets, ES seeds, parameters) was frozen and hashed before S was sampled. With
+    ``"gaussian"`` the posterior is a mixture of the Gaussian prior policies, its empirical cost
+    is estimated from fresh draws, and the guarantee holds with probability ≥ 1 − δ − δ′ (see
+    ``pac_certify.gaussian_prior``); the draws are written as ``sampled_costs.npy`` and
+    ``sampled_costs_test.npy``.
+    """
+    from .certification import certify
+    from .figures import illustrate_policy
+
+    t_start = time.perf_counter()
+    if store.config_hash != config.hash:
+        raise InvalidInputError("the run folder belongs to another config")
+    runner = _Runner(config, task_factory, executor, store, progress, log)
+    tables = _compute_costs(runner)
     t0 = time.perf_counter()
     cert_cfg = config["certify"]
     delta, objective, solver = cert_cfg["delta"], cert_cfg["objective"], cert_cfg["solver"]
     n_main = config["real"]["n_envs"]
+    n_test = tables.test_costs[0].shape[1]
+    gaussian = tables.prior_policy == "gaussian"
+    if gaussian:
+        from .pipeline_gaussian import certify_cells
+
+        cells = certify_cells(runner, tables)
+        sweep, baseline_by_n = list(cells.sweep), dict(cells.baseline_by_n)
+    else:
+        sweep, baseline_by_n = _point_cells(tables, delta, objective, solver)
+    costs = np.ascontiguousarray(tables.real_costs[0][:, :n_main])
+    test_costs = np.ascontiguousarray(tables.test_costs[0])
+    costs_sha = store.write_npy("costs.npy", costs)
+    test_sha = store.write_npy("costs_test.npy", test_costs)
+    initial_test = _mean(tables.initial_test_costs) if n_test else None
+    comparisons = _comparisons(sweep, baseline_by_n, tables, n_main, n_test)
+    provenance = {
+        "pipeline": "generative-model prior (Alg. 1 of the paper)",
+        "prior_policy": tables.prior_policy,
+        "config": config.to_dict(),
+        "config_hash": config.hash,
+        "config_sources": list(config.sources),
+        "run_created": store.created,
+        "prior": {k: v for k, v in tables.prior.items()},
+        "real_envs": dict(tables.real_envs),
+        "test_envs": dict(tables.test_envs),
+        "seed_scheme": SEED_SCHEME + ("; " + SEED_SCHEME_GAUSSIAN if gaussian else ""),
+        "prior_frozen_before_real_envs": tables.prior["frozen"] < tables.real_envs["created"],
+        "pac_certify_version": __version__,
+    }
+    names = [f"prior_{i}" for i in range(costs.shape[0])]
+    if gaussian:
+        main = cells.main
+        sampled_sha = store.write_npy("sampled_costs.npy", main.sampled_costs)
+        sampled_test_sha = store.write_npy("sampled_costs_test.npy", main.validation_costs)
+        provenance["sampled_posterior"] = cells.provenance
+        certificate = main.certify(
+            comparisons=comparisons,
+            provenance=provenance,
+            inputs={
+                "costs": {"path": "sampled_costs.npy", "sha256": sampled_sha},
+                "selection_costs": {"path": "costs.npy", "sha256": costs_sha},
+                "validation_costs": {"path": "sampled_costs_test.npy", "sha256": sampled_test_sha},
+                "prior_test_costs": {"path": "costs_test.npy", "sha256": test_sha},
+            },
+            created=store.created,
+        )
+    else:
+        certificate = certify(
+            costs,
+            delta=delta,
+            objective=objective,
+            solver=solver,
+            policy_names=names,
+            validation_costs=test_costs if n_test else None,
+            comparisons=comparisons,
+            provenance=provenance,
+            inputs={
+                "costs": {"path": "costs.npy", "sha256": costs_sha},
+                "validation_costs": {"path": "costs_test.npy", "sha256": test_sha},
+            },
+            created=store.created,
+        )
+    # pictures of the posterior's highest-weight prior policy on the first held-out environment
+    best = int(np.argmax(np.asarray(certificate.q)))
+    env_specs = runner.store.read_json("envs/test.json" if n_test else "envs/real.json")["specs"]
+    figures = illustrate_policy(
+        runner.task,
+        tables.prior_means[0][best],
+        env_specs[0],
+        store,
+        context=f"the posterior's highest-weight prior policy ({names[best]}, q = "
+        f"{certificate.q[best]:.3g}{', its mean' if gaussian else ''}) on the first "
+        f"{'held-out' if n_test else 'real'} environment",
+        log=runner.log,
+    )
+    if figures:
+        certificate = dataclasses.replace(
+            certificate, comparisons={**certificate.comparisons, "figures": figures}
+        )
+    store.write_file("certificate.json", (certificate.to_json() + "\n").encode())
+    timings = dict(tables.timings)
+    if gaussian:
+        timings["posterior_draws"] = cells.seconds
+    timings["certify"] = time.perf_counter() - t0 - timings.get("posterior_draws", 0.0)
+    timings["compute"] = runner.compute_seconds
+    timings["total"] = time.perf_counter() - t_start
+    computed = runner.rollouts_computed
+    result = RunResult(
+        run_dir=str(store.root),
+        config=config.to_dict(),
+        config_hash=config.hash,
+        certificate=certificate,
+        costs=costs,
+        test_costs=test_costs,
+        sweep=tuple(sweep),
+        initial_test_cost=initial_test,
+        prior_test_costs=tuple(_mean(row) for row in test_costs) if n_test else (),
+        timings=timings,
+        n_rollouts=tables.n_rollouts + (cells.n_rollouts if gaussian else 0),
+        n_rollouts_computed=computed,
+        rollouts_per_s=computed / timings["compute"] if computed and timings["compute"] else None,
+        units=_unit_counts(store),
+        tables=tables,
+        sampled_costs=cells.main.sampled_costs if gaussian else None,
+        sampled_test_costs=cells.main.validation_costs if gaussian else None,
+        figures=tuple(f["path"] for f in figures),
+    )
+    store.write_json("result.json", result.summary())
+    return result
+
+
+def _unit_counts(store: RunStore) -> dict[str, int]:
+    stats = store.stats
+    return {"computed": len(stats.computed), "reused": stats.reused, "corrupt": len(stats.corrupt)}
+
+
+def _point_cells(
+    tables: CostTables, delta: float, objective: str, solver: str
+) -> tuple[list[SweepPoint], dict[int, dict[str, Any]]]:
+    """Every (generator, N) cell and the baseline with fixed prior policies (the μ_i)."""
+    from . import bounds
+    from .certification import data_splitting_baseline
+    from .posterior import optimize_posterior
+
     n_test = tables.test_costs[0].shape[1]
     baseline_by_n = {}
     for b in tables.baseline:
@@ -765,62 +1084,7 @@ def run_pipeline(
                     baseline_bound=None if base is None else float(base["bound"]),
                     baseline_emp_cost=None if base is None else float(base["emp_cost"]),
                     baseline_test_cost=None if base is None else base["test_cost"],
+                    delta=delta,
                 )
             )
-    costs = np.ascontiguousarray(tables.real_costs[0][:, :n_main])
-    test_costs = np.ascontiguousarray(tables.test_costs[0])
-    costs_sha = store.write_npy("costs.npy", costs)
-    test_sha = store.write_npy("costs_test.npy", test_costs)
-    initial_test = _mean(tables.initial_test_costs) if n_test else None
-    comparisons = _comparisons(sweep, baseline_by_n, tables, n_main, n_test)
-    provenance = {
-        "pipeline": "generative-model prior (Alg. 1 of the paper)",
-        "config": config.to_dict(),
-        "config_hash": config.hash,
-        "config_sources": list(config.sources),
-        "run_created": store.created,
-        "prior": {k: v for k, v in tables.prior.items()},
-        "real_envs": dict(tables.real_envs),
-        "test_envs": dict(tables.test_envs),
-        "seed_scheme": SEED_SCHEME,
-        "prior_frozen_before_real_envs": tables.prior["frozen"] < tables.real_envs["created"],
-        "pac_certify_version": __version__,
-    }
-    certificate = certify(
-        costs,
-        delta=delta,
-        objective=objective,
-        solver=solver,
-        policy_names=[f"prior_{i}" for i in range(costs.shape[0])],
-        validation_costs=test_costs if n_test else None,
-        comparisons=comparisons,
-        provenance=provenance,
-        inputs={
-            "costs": {"path": "costs.npy", "sha256": costs_sha},
-            "validation_costs": {"path": "costs_test.npy", "sha256": test_sha},
-        },
-        created=store.created,
-    )
-    store.write_file("certificate.json", (certificate.to_json() + "\n").encode())
-    timings = dict(tables.timings)
-    timings["certify"] = time.perf_counter() - t0
-    computed = tables.n_rollouts_computed
-    result = RunResult(
-        run_dir=str(store.root),
-        config=config.to_dict(),
-        config_hash=config.hash,
-        certificate=certificate,
-        costs=costs,
-        test_costs=test_costs,
-        sweep=tuple(sweep),
-        initial_test_cost=initial_test,
-        prior_test_costs=tuple(_mean(row) for row in test_costs) if n_test else (),
-        timings=timings,
-        n_rollouts=tables.n_rollouts,
-        n_rollouts_computed=computed,
-        rollouts_per_s=computed / timings["compute"] if computed and timings["compute"] else None,
-        units=dict(tables.units),
-        tables=tables,
-    )
-    store.write_json("result.json", result.summary())
-    return result
+    return sweep, baseline_by_n

@@ -101,6 +101,22 @@ class Task(abc.ABC):
         """Costs of one policy on many environments, shape ``(len(envs),)``."""
         return np.array([self.rollout(params, env) for env in envs], dtype=np.float64)
 
+    def rollout_pairs(self, params_batch: np.ndarray, envs: Sequence[EnvSpec]) -> np.ndarray:
+        """Costs of policy k (row k of ``params_batch``) on ``envs[k]``, shape ``(len(envs),)``.
+
+        Used for sampled policies (one draw per environment, e.g. Gaussian prior policies).
+        """
+        params_batch = np.atleast_2d(np.asarray(params_batch, dtype=np.float64))
+        if params_batch.shape[0] != len(envs):
+            raise InvalidInputError(
+                f"rollout_pairs needs one parameter row per env, got {params_batch.shape[0]} "
+                f"rows and {len(envs)} envs"
+            )
+        return np.array(
+            [self.rollout(p, env) for p, env in zip(params_batch, envs, strict=True)],
+            dtype=np.float64,
+        )
+
     def evaluate(self, params_batch: np.ndarray, envs: Sequence[EnvSpec]) -> np.ndarray:
         """Costs of P policies (rows of ``params_batch``) on n environments, shape ``(P, n)``."""
         params_batch = np.atleast_2d(np.asarray(params_batch, dtype=np.float64))
@@ -115,6 +131,17 @@ class Task(abc.ABC):
     def presets(self) -> Mapping[str, Mapping[str, Any]]:
         """Named run configurations (``smoke``, ``laptop``, ``paper``, …) as config overrides."""
         return {}
+
+    def illustrate(self, params: np.ndarray, env: EnvSpec) -> list[tuple[str, str, Any]]:
+        """Optional pictures for the report: ``(title, caption, matplotlib Figure)`` triples.
+
+        The pipeline calls this once after certification, for the posterior's highest-weight
+        prior policy on the first held-out environment, and saves each figure as SVG in the run
+        folder (``figures/``). Import matplotlib inside the method (it is the optional
+        ``report`` extra; an ``ImportError`` here makes the pipeline skip the pictures). Build
+        figures with ``matplotlib.figure.Figure`` (not pyplot, no global state). Default: none.
+        """
+        return []
 
     def close(self) -> None:  # noqa: B027 - optional hook, a no-op unless overridden
         """Release simulator resources (e.g. a PyBullet client). Safe to call twice."""
@@ -287,7 +314,7 @@ def check_task(task: Task, *, n_envs: int = 3, seed: int = 0) -> TaskCheckReport
     Checks: a name and a positive ``policy_dim``; deterministic, finite initial parameters of the
     right shape; seeded, JSON-round-trippable specs from both distributions; costs are numbers in
     [0, 1]; rollouts are deterministic and give the same cost on a JSON-round-tripped spec;
-    ``rollout_batch`` and ``evaluate`` agree bit for bit with ``rollout``.
+    ``rollout_batch``, ``evaluate`` and ``rollout_pairs`` agree bit for bit with ``rollout``.
     """
     checks: list[str] = []
     if not isinstance(task, Task):
@@ -356,8 +383,15 @@ def check_task(task: Task, *, n_envs: int = 3, seed: int = 0) -> TaskCheckReport
     if grid.shape != expected.shape or not np.array_equal(grid, expected):
         raise _fail(task, "evaluate disagrees with rollout_batch")
     n_rollouts += 2 * grid.size
+    pair_params = np.stack([params[j % len(params)] for j in range(len(envs))])
+    pairs = np.asarray(task.rollout_pairs(pair_params.copy(), envs), dtype=np.float64)
+    if pairs.shape != (len(envs),) or not np.array_equal(
+        pairs, np.array([expected[j % len(params), j] for j in range(len(envs))])
+    ):
+        raise _fail(task, "rollout_pairs disagrees with rollout")
+    n_rollouts += len(envs)
     checks.append("rollout: costs in [0, 1], deterministic, JSON-spec invariant")
-    checks.append("rollout_batch and evaluate agree bit for bit with rollout")
+    checks.append("rollout_batch, evaluate and rollout_pairs agree bit for bit with rollout")
     config = task.config()
     try:
         json.dumps(config, allow_nan=False)

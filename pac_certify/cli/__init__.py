@@ -18,7 +18,15 @@ __all__ = ["main"]
 
 # sub-command modules, in the order `pac-certify --help` lists them; each defines
 # `register(subparsers)`, which adds its parser with `set_defaults(handler=...)`.
-COMMANDS: tuple[str, ...] = ("demo", "certify", "run", "bound", "test_set", "tasks")
+COMMANDS: tuple[str, ...] = (
+    "demo",
+    "certify",
+    "run",
+    "bound",
+    "test_set",
+    "tasks",
+    "export_mugs",
+)
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 

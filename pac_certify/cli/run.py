@@ -176,10 +176,20 @@ def run(args: argparse.Namespace) -> int:
 
 def _print_summary(s: dict[str, Any]) -> None:
     print(f"run folder:     {s['run_dir']}  (certificate.json, costs.npy, result.json)")
+    split = s.get("delta_split") or {}
+    if "sample-convergence" in split:
+        confidence = (
+            f"δ = {fmt(s['delta'])} = {fmt(split['pac-bayes'])} (PAC-Bayes) + "
+            f"{fmt(split['sample-convergence'])} (sample convergence, "
+            f"{s['posterior_draws']} posterior draws per env)"
+        )
+    else:
+        confidence = f"δ = {fmt(s['delta'])}"
     print(
-        f"bound:          B = {fmt(s['bound'], 4)}  ({s['bound_kind']}, δ = {fmt(s['delta'])}, "
+        f"bound:          B = {fmt(s['bound'], 4)}  ({s['bound_kind']}, {confidence}, "
         f"N = {s['n_envs']}, m = {s['m']})"
     )
+    print(f"confidence:     {fmt(1.0 - s['delta'], 6)} (prior policies: {s['prior_policy']})")
     print(f"empirical cost: {fmt(s['emp_cost'], 4)}  KL(q‖q0) = {fmt(s['kl'], 4)}")
     if s["test_cost"] is not None:
         print(
@@ -191,6 +201,8 @@ def _print_summary(s: dict[str, Any]) -> None:
             f"baseline:       B = {fmt(s['baseline_bound'], 4)}, held-out "
             f"{fmt(s['baseline_test_cost'], 4)} (data splitting, Veer et al. 2020, same N)"
         )
+    if s.get("figures"):
+        print(f"figures:        {', '.join(s['figures'])}")
     rate = s["rollouts_per_s"]
     units = s["units"]
     print(

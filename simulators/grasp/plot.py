@@ -2,9 +2,10 @@
 
 ``grasp_figure(task)`` returns a ``matplotlib.figure.Figure`` (matplotlib is imported here, lazily,
 from the ``report`` extra): the top row renders mugs and cylinders as shaded meshes, the bottom row
-shows the overhead depth image of one mug with what the fixed perception found (rim centre,
-silhouette centroid) and the grasp the policy chose (the two fingers and the closing line), and
-the same grasp's outcome.
+shows the overhead depth image of one environment (a mug by default) with what the fixed
+perception found (rim centre, silhouette centroid) and the grasp the policy chose (the two fingers
+and the closing line), and the same grasp's outcome. ``GraspTask.illustrate`` (the pipeline's
+picture hook) is this figure for a given policy and environment.
 """
 
 from __future__ import annotations
@@ -19,7 +20,17 @@ from .camera import DepthCamera
 from .policy import GraspCommand, ObjectFeatures
 from .shapes import FINGER_TIP_BELOW_TARGET, GRIPPER_OPENING
 
-__all__ = ["grasp_figure", "project_to_pixels"]
+__all__ = ["describe_object", "grasp_figure", "project_to_pixels"]
+
+
+def describe_object(obj: dict) -> str:
+    """A short name for an env spec's ``object``: "mug 12", "cylinder", "mesh cup.obj"."""
+    kind = obj.get("kind")
+    if kind == "mug":
+        return f"mug {obj.get('index')}"
+    if kind == "mesh":
+        return f"mesh {obj.get('file')}"
+    return str(kind)
 
 
 def project_to_pixels(camera: DepthCamera, x: float, y: float, z: float) -> tuple[float, float]:
@@ -40,7 +51,9 @@ def _draw_mesh(ax, geometry: shapes.ObjectGeometry, title: str) -> None:
     light = np.array([0.4, -0.5, 0.75])
     shade = 0.35 + 0.65 * np.clip(normals @ (light / np.linalg.norm(light)), 0.0, 1.0)
     colors = np.column_stack([0.55 * shade, 0.65 * shade, 0.85 * shade, np.ones_like(shade)])
-    ax.add_collection3d(Poly3DCollection(tris, facecolors=colors, edgecolors="none"))
+    # rasterised in vector output: thousands of triangles would make a megabyte-sized SVG
+    mesh = Poly3DCollection(tris, facecolors=colors, edgecolors="none", rasterized=True)
+    ax.add_collection3d(mesh)
     half = 0.05
     ax.set_xlim(-half, half)
     ax.set_ylim(-half, half)
@@ -84,12 +97,14 @@ def grasp_figure(
     n_cylinders: int = 2,
     params: np.ndarray | None = None,
     seed: int = 0,
+    env: dict | None = None,
 ):
     """Figure with ``mugs`` (indices), ``n_cylinders`` generated cylinders and one grasp.
 
     The grasp is the policy with latent ``params`` (default: a trained-looking z: rim centre,
-    fingertips 1 cm below the top, closing across the handle) on mug ``mugs[0]`` at a pose drawn
-    from ``seed``. ``task`` is a ``GraspTask`` (one is made and closed here if None).
+    fingertips 1 cm below the top, closing across the handle) in ``env`` (default: mug
+    ``mugs[0]`` at a pose drawn from ``seed``). ``task`` is a ``GraspTask`` (one is made and
+    closed here if None).
     """
     from matplotlib.figure import Figure
 
@@ -113,8 +128,8 @@ def grasp_figure(
                 g,
                 f"mug {index} ({g.info['profile']})",
             )
-        for k, env in enumerate(cylinders):
-            o = env["object"]
+        for k, cylinder in enumerate(cylinders):
+            o = cylinder["object"]
             g = task.geometry(o)
             _draw_mesh(
                 fig.add_subplot(grid[0, len(mugs) + k], projection="3d"),
@@ -124,10 +139,11 @@ def grasp_figure(
         if params is None:
             params = np.zeros(task.policy_dim)
             params[0], params[4], params[7] = 1.0, 1.0, 1.0
-        env = {
-            "object": {"kind": "mug", "set": shapes.MUG_SET, "index": int(mugs[0])},
-            "pose": GraspTask._pose(rng),
-        }
+        if env is None:
+            env = {
+                "object": {"kind": "mug", "set": shapes.MUG_SET, "index": int(mugs[0])},
+                "pose": GraspTask._pose(rng),
+            }
         record = task.run_episode(np.asarray(params, dtype=np.float64), env, keep_image=True)
         half = n_top // 2
         ax = fig.add_subplot(grid[1, :half] if half else grid[1, 0])
@@ -138,7 +154,7 @@ def grasp_figure(
             record.image,
             record.features,
             record.command,
-            f"depth image of mug {mugs[0]} and the chosen grasp: {verdict}",
+            f"depth image of {describe_object(env['object'])} and the chosen grasp: {verdict}",
         )
         info = fig.add_subplot(grid[1, half:])
         info.set_axis_off()
@@ -148,7 +164,7 @@ def grasp_figure(
             f"grasp x = {cmd.x:.4f} m, y = {cmd.y:.4f} m",
             f"fingertips {1000 * (cmd.height - FINGER_TIP_BELOW_TARGET):.1f} mm above the table "
             f"(top {1000 * f.top_height:.1f} mm)",
-            f"closing yaw {math.degrees(cmd.yaw):.1f}°, mug yaw "
+            f"closing yaw {math.degrees(cmd.yaw):.1f}°, object yaw "
             f"{math.degrees(env['pose']['yaw']):.1f}°",
             f"object lowest point at the end: {1000 * record.outcome.object_bottom:.0f} mm "
             f"({record.outcome.steps} steps at 240 Hz)",

@@ -181,6 +181,28 @@ class GraspTask(Task):
 
         return copy.deepcopy(PRESETS)
 
+    def illustrate(self, params: np.ndarray, env: EnvSpec) -> list[tuple[str, str, Any]]:
+        """The report's picture: a few real mugs, generator cylinders and the grasp of ``params``
+        in ``env`` (``plot.grasp_figure``; needs matplotlib, the ``report`` extra)."""
+        from .plot import grasp_figure
+
+        obj = env.get("object", {}) if isinstance(env, Mapping) else {}
+        if self.real == "mugs":
+            first = int(obj["index"]) if obj.get("kind") == "mug" else 0
+            mugs = tuple(dict.fromkeys([first, 0, 1, 2]))[:3]
+            real_words = "three mugs of the real set (the procedural mugs: the distribution D)"
+        else:
+            mugs, real_words = (), "no procedural mugs (the real set is the user's meshes)"
+        figure = grasp_figure(self, mugs=mugs, n_cylinders=2, params=params, env=env)
+        caption = (
+            f"Top: {real_words} and two hollow cylinders of the generative model D_gen that the "
+            "prior policies were trained on. Bottom: the overhead 128×128 depth image of one "
+            "environment with what the fixed perception found (rim centre +, silhouette "
+            "centroid ×), the grasp the policy chose (fingers in red, closing line dashed) and "
+            "its outcome."
+        )
+        return [("Mugs, cylinders and one grasp", caption, figure)]
+
     def close(self) -> None:
         if self._scene is not None:
             self._scene.close()

@@ -146,8 +146,7 @@ class ToyTask(Task):
 
     # ------------------------------------------------------------------ the simulator
 
-    def evaluate(self, params_batch: np.ndarray, envs: Sequence[EnvSpec]) -> np.ndarray:
-        """Costs of P policies on n environments, shape (P, n), all rolled out in lockstep."""
+    def _theta(self, params_batch: np.ndarray) -> np.ndarray:
         theta = np.asarray(params_batch, dtype=np.float64)
         if theta.ndim == 1:
             theta = theta[None, :]
@@ -157,12 +156,35 @@ class ToyTask(Task):
             )
         if not np.isfinite(theta).all():
             raise InvalidInputError("params_batch must be finite")
-        n_envs = len(envs)
-        if n_envs == 0:
+        return theta
+
+    def evaluate(self, params_batch: np.ndarray, envs: Sequence[EnvSpec]) -> np.ndarray:
+        """Costs of P policies on n environments, shape (P, n), all rolled out in lockstep."""
+        theta = self._theta(params_batch)
+        if len(envs) == 0:
             return np.zeros((theta.shape[0], 0))
+        cols = [theta[:, k : k + 1] for k in range(theta.shape[1])]  # (P, 1): across the envs
+        return self._simulate(cols, envs, (theta.shape[0], len(envs)))
+
+    def rollout_pairs(self, params_batch: np.ndarray, envs: Sequence[EnvSpec]) -> np.ndarray:
+        """Cost of policy k on ``envs[k]`` for every k, in lockstep (the same numbers as
+        ``rollout``: every operation is elementwise)."""
+        theta = self._theta(params_batch)
+        if theta.shape[0] != len(envs):
+            raise InvalidInputError(
+                f"rollout_pairs needs one parameter row per env, got {theta.shape[0]} rows "
+                f"and {len(envs)} envs"
+            )
+        if len(envs) == 0:
+            return np.zeros(0)
+        cols = [theta[None, :, k] for k in range(theta.shape[1])]  # (1, n): one per env
+        return self._simulate(cols, envs, (1, len(envs)))[0]
+
+    def _simulate(
+        self, cols: list[np.ndarray], envs: Sequence[EnvSpec], shape: tuple[int, int]
+    ) -> np.ndarray:
+        """Roll out the policy whose parameter k is ``cols[k]`` (broadcast to ``shape``)."""
         cx, cy, cr, valid = _disc_arrays(envs)
-        n_pol = theta.shape[0]
-        shape = (n_pol, n_envs)
         x = np.zeros(shape)
         y = np.zeros(shape)
         alive = np.ones(shape, dtype=bool)
@@ -171,7 +193,7 @@ class ToyTask(Task):
         reach2 = (cr + ROBOT_RADIUS) * (cr + ROBOT_RADIUS)  # (n, D)
         for _ in range(N_STEPS):
             inputs = self._observe(x, y, cx, cy, cr, valid)
-            action = self._policy(theta, inputs)
+            action = self._policy(cols, inputs)
             step_x = MAX_LATERAL_STEP * action
             hit = _swept_collision(x, y, step_x, step_y, cx, cy, reach2, valid)
             x_new = x + step_x
@@ -206,14 +228,13 @@ class ToyTask(Task):
         inputs.append(x / HALF_WIDTH)
         return inputs
 
-    def _policy(self, theta: np.ndarray, inputs: list[np.ndarray]) -> np.ndarray:
+    def _policy(self, col: list[np.ndarray], inputs: list[np.ndarray]) -> np.ndarray:
         """a = softsign(affine(inputs)) or softsign(w2 · softsign(W1 inputs + b1) + b2).
 
         Sums run in a fixed left-to-right order over the (few) inputs: no BLAS, so the result
         does not depend on the batch shape.
         """
         n_in = len(inputs)
-        col = [theta[:, k : k + 1] for k in range(theta.shape[1])]  # (P, 1) each
         if self.hidden == 0:
             u = col[n_in] + col[0] * inputs[0]
             for k in range(1, n_in):
