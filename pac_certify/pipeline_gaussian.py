@@ -121,10 +121,11 @@ def _prior_bound(costs: np.ndarray, draws: int, n: int, delta: float, delta_prim
     a mean of independent [0, 1] variables with expectation C_S(P0).
     """
     m = costs.shape[0]
+    # each entry is a correctly rounded mean of `draws` costs (relative error ≤ 2⁻⁵³): one more
+    # relative 2⁻⁵² and an ulp keep the estimate above the exact mean of the raw draws
+    emp = min(float(np.nextafter(mean_rounded_up(costs) * (1.0 + 2.0**-52), np.inf)), 1.0)
     return float(
-        bounds.pac_bayes_sampled(
-            mean_rounded_up(costs), m * n * draws, 0.0, n, delta, delta_prime, kind="kl"
-        ).value
+        bounds.pac_bayes_sampled(emp, m * n * draws, 0.0, n, delta, delta_prime, kind="kl").value
     )
 
 

@@ -261,23 +261,16 @@ def test_task_pickles_without_its_client(task):
         clone.close()
 
 
-# keys of CONFIG_SCHEMA.md (the pipeline validates the same set)
-_SCHEMA = {
-    "prior": {"m", "l", "seed"},
-    "es": {"iterations", "pairs", "sigma", "learning_rate"},
-    "real": {"n_envs", "n_test", "seed"},
-    "certify": {"delta", "objective"},
-    "baseline": {"enabled", "prior_fraction"},
-}
-
-
 def test_presets_use_schema_keys_and_the_requested_sizes(task):
+    from pac_certify.config import resolve_config
+
     presets = task.presets()
     assert set(presets) == {"smoke", "laptop", "paper"}
-    for name, preset in presets.items():
-        assert set(preset) <= set(_SCHEMA), name
-        for section, values in preset.items():
-            assert set(values) <= _SCHEMA[section], (name, section)
+    for name in presets:  # every key is in the pipeline's schema, every value valid
+        config = resolve_config({"task": "grasp", "preset": name}, presets=presets)
+        assert config.get("prior.policy") == "gaussian", name
+        total = config.get("certify.delta") + config.get("certify.delta_prime")
+        assert total == pytest.approx(0.05 if name == "smoke" else 0.01), name
     assert presets["laptop"]["prior"]["m"] == 10
     assert presets["laptop"]["real"]["n_envs"] == 200
     assert (presets["paper"]["prior"]["m"], presets["paper"]["prior"]["l"]) == (50, 50)

@@ -1,0 +1,150 @@
+"""The paper's grasp experiment through the pipeline: the smoke preset end to end via the CLI
+(Gaussian prior policies, sampled certificate, held-out validation, baseline, the report picture)
+and ``pac-certify export-mugs``."""
+
+from __future__ import annotations
+
+import json
+import xml.etree.ElementTree as ET
+from fractions import Fraction
+
+import mpmath as mp
+import numpy as np
+import pytest
+import reference as ref
+
+from simulators.grasp import shapes
+from simulators.grasp.meshes import load_mesh
+from simulators.grasp.presets import SMOKE
+
+DELTA, DELTA_PRIME = SMOKE["certify"]["delta"], SMOKE["certify"]["delta_prime"]
+R, N, N_TEST = SMOKE["certify"]["posterior_draws"], SMOKE["real"]["n_envs"], SMOKE["real"]["n_test"]
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    import subprocess
+    import sys
+
+    from conftest import _env
+
+    root = tmp_path_factory.mktemp("grasp") / "run"
+    args = ["run", "--task", "grasp", "--preset", "smoke", "--out", str(root), "--json"]
+    proc = subprocess.run(
+        [sys.executable, "-m", "pac_certify", *args],
+        capture_output=True,
+        text=True,
+        env=_env(),
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    cert = json.loads((root / "certificate.json").read_text())
+    return root, summary, cert
+
+
+def test_the_certificate_is_sampled_with_confidence_1_minus_delta_minus_delta_prime(smoke):
+    root, summary, cert = smoke
+    assert summary["prior_policy"] == "gaussian"
+    assert cert["bound_kind"] == "pac-bayes-sampled"
+    assert cert["delta_split"] == {"pac-bayes": DELTA, "sample-convergence": DELTA_PRIME}
+    assert cert["delta"] == pytest.approx(DELTA + DELTA_PRIME, rel=1e-12)
+    assert f"{1 - DELTA - DELTA_PRIME:g}" in cert["guarantee"]
+    assert cert["n_envs"] == N
+    assert cert["m"] == SMOKE["prior"]["m"]
+    sampled = np.load(root / "sampled_costs.npy", allow_pickle=False)
+    assert sampled.shape == (R, N)
+    assert set(np.unique(sampled).tolist()) <= {0.0, 1.0}  # grasp costs are 0/1
+    # the bound, recomputed from the stored draws with mpmath (0/1 costs: exact mean)
+    emp = Fraction(int(sampled.sum()), sampled.size)
+    kl = ref.kl_categorical(cert["q"], cert["prior"])
+    assert kl <= cert["kl"] <= kl + 1e-12
+    c_bar = ref.kl_inv_upper(
+        mp.mpf(emp.numerator) / emp.denominator, mp.log(2 / DELTA_PRIME) / (R * N)
+    )
+    expected = ref.pac_bayes_kl(c_bar, kl, N, DELTA)
+    assert expected <= cert["bound"] <= expected + 1e-9
+
+
+def test_the_bound_covers_the_held_out_failure_rate(smoke):
+    root, summary, cert = smoke
+    held = np.load(root / "sampled_costs_test.npy", allow_pickle=False)
+    assert held.shape == (SMOKE["certify"]["validation_draws"], N_TEST)
+    failure_rate = held.mean()
+    assert cert["validation"]["emp_cost"] == pytest.approx(failure_rate)
+    assert summary["test_cost"] == pytest.approx(failure_rate)
+    assert cert["bound"] >= failure_rate
+    assert cert["validation"]["consistent"] is True
+    # the data-splitting baseline is certified the same way, on its own fresh draws
+    base = cert["comparisons"]["data_splitting"]
+    assert base["bound_kind"] == "pac-bayes-sampled"
+    assert base["n_envs_bound"] == N - base["n_envs_prior"]
+    assert base["bound"] >= base["held_out_cost"]
+
+
+def test_the_trained_gaussian_priors_beat_the_initial_policy(smoke):
+    _, summary, cert = smoke
+    initial = summary["initial_test_cost"]  # z = 0 on the held-out mugs
+    priors = summary["prior_test_costs"]  # each Gaussian prior N(μ_i, σ_i²), drawn per mug
+    assert initial >= 0.4
+    assert max(priors) < initial - 0.1, (priors, initial)
+    # on the cylinders they were trained on, ES lowered the loss of every mean
+    es = cert["comparisons"]["es"]
+    assert all(f <= i for f, i in zip(es["final_losses"][0], es["initial_losses"][0], strict=True))
+
+
+def test_the_report_picture_is_an_svg_listed_in_the_certificate(smoke):
+    root, summary, cert = smoke
+    figures = cert["comparisons"]["figures"]
+    assert [f["path"] for f in figures] == ["figures/00-mugs-cylinders-and-one-grasp.svg"]
+    assert summary["figures"] == [figures[0]["path"]]
+    assert "highest-weight prior policy" in figures[0]["caption"]
+    data = (root / figures[0]["path"]).read_bytes()
+    svg = ET.fromstring(data)
+    assert svg.tag.endswith("svg")
+    assert 10_000 < len(data) < 1_000_000  # rasterised meshes: not megabytes
+    manifest = [json.loads(line) for line in (root / "manifest.jsonl").read_text().splitlines()]
+    assert any(e["key"] == f"file:{figures[0]['path']}" for e in manifest)
+
+
+def test_export_mugs_writes_loadable_obj_files(run_cli, tmp_path):
+    proc = run_cli("export-mugs", str(tmp_path / "mugs"), "--n", "3")
+    assert proc.returncode == 0, proc.stderr
+    assert "wrote 3 mug(s)" in proc.stdout
+    files = sorted((tmp_path / "mugs").glob("*.obj"))
+    assert [f.name for f in files] == ["mug-0000.obj", "mug-0001.obj", "mug-0002.obj"]
+    for i, path in enumerate(files):
+        mesh = load_mesh(path)  # the task's own loader for user meshes: units and size checked
+        assert mesh.is_watertight
+        original = shapes.mug(i)
+        assert len(mesh.vertices) == len(original.vertices)
+        extent = original.vertices.max(axis=0) - original.vertices.min(axis=0)
+        assert np.allclose(mesh.extents, extent, atol=2e-6)
+    bad = run_cli("export-mugs", str(tmp_path / "none"), "--n", "0")
+    assert bad.returncode == 2
+    assert "--n must be at least 1" in bad.stderr
+
+
+def test_export_mugs_without_pybullet_names_the_sim_extra(tmp_path):
+    import subprocess
+    import sys
+
+    from conftest import REPO
+
+    code = (
+        "import sys; sys.modules['pybullet'] = None\n"
+        "from pac_certify.cli import main\n"
+        f"sys.exit(main(['export-mugs', {str(tmp_path / 'm')!r}]))\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"},
+        timeout=60,
+    )
+    assert proc.returncode == 2
+    assert "pac-certify[sim]" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not (tmp_path / "m").exists()
