@@ -27,7 +27,7 @@ from . import bounds
 from ._sums import sum_with_error
 from ._validate import check_choice, check_delta, check_nonnegative, check_positive_int
 from .certificate import Certificate, guarantee_sentence
-from .costs import CostMatrix, as_cost_matrix
+from .costs import CostMatrix, as_cost_matrix, matrix_sha256
 from .errors import InvalidInputError
 from .posterior import OBJECTIVES, SOLVERS, XI_CHOICES, PosteriorResult, optimize_posterior
 from .provenance import environment_info, utc_now
@@ -113,7 +113,9 @@ def _per_policy(matrix: CostMatrix, delta: float) -> dict[str, Any] | None:
     }
 
 
-def diagnostics(matrix: CostMatrix, posterior_q: np.ndarray, prior: np.ndarray) -> dict[str, Any]:
+def diagnostics(
+    matrix: CostMatrix, posterior_q: np.ndarray, prior: np.ndarray, *, bound: float | None = None
+) -> dict[str, Any]:
     """Why a bound is what it is: effective sizes, duplicate policies, uninformative envs."""
     costs = np.asarray(matrix.costs)
     distinct_rows = int(np.unique(costs, axis=0).shape[0])
@@ -121,6 +123,8 @@ def diagnostics(matrix: CostMatrix, posterior_q: np.ndarray, prior: np.ndarray) 
     eff_post = float(1.0 / np.dot(posterior_q, posterior_q))
     eff_prior = float(1.0 / np.dot(prior, prior))
     warnings: list[str] = []
+    if bound is not None and bound >= 1.0:
+        warnings.append("the bound is vacuous (B ≥ 1): more real environments are needed")
     if matrix.m > 1 and eff_prior < 2.0:
         warnings.append(
             f"the prior is nearly degenerate (effective number of policies {eff_prior:.3g})"
@@ -310,6 +314,7 @@ def certify(
     if matrix.m == 1:
         return _certify_single(matrix, prior, delta, validation_costs, validation_trials, common)
     prior_vec = _prior(prior, matrix.m)
+    common["inputs"].setdefault("prior", {})["content_sha256"] = matrix_sha256(prior_vec)
     result = optimize_posterior(
         matrix,
         prior=prior_vec,
@@ -352,7 +357,7 @@ def certify(
         prior=tuple(prior_vec.tolist()),
         bounds=pac_bounds,
         solver=_solver_info(result),
-        diagnostics=diagnostics(matrix, q, prior_vec),
+        diagnostics=diagnostics(matrix, q, prior_vec, bound=bound),
         occam=occam,
         per_policy=_per_policy(matrix, delta),
         validation=_validation(validation_costs, validation_trials, q, bound, delta),
@@ -380,11 +385,6 @@ def _inputs(matrix: CostMatrix, inputs: Mapping[str, Any] | None) -> dict[str, A
     }
     if matrix.source is not None:
         record["costs"].update({"path": matrix.source, "sha256": matrix.source_sha256})
-    return _merge_inputs(record, inputs)
-
-
-def _merge_inputs(record: dict[str, Any], inputs: Mapping[str, Any] | None) -> dict[str, Any]:
-    """``record`` with the caller's ``inputs`` merged in (tables merge key by key)."""
     for key, value in (inputs or {}).items():
         record[key] = record.get(key, {}) | dict(value) if isinstance(value, Mapping) else value
     return record
@@ -457,9 +457,9 @@ def certify_sampled(
     prior: object = None,
     validation_costs: object = None,
     comparisons: Mapping[str, Any] | None = None,
+    inputs: Mapping[str, Any] | None = None,
     provenance: Mapping[str, Any] | None = None,
     created: str | None = None,
-    inputs: Mapping[str, Any] | None = None,
 ) -> Certificate:
     """Certify a continuous posterior P from L policies sampled from it (Ren et al. 2020 style).
 
@@ -475,7 +475,7 @@ def certify_sampled(
     convergence bound (Langford & Caruana 2002) bounds the exact empirical cost C_S(P) with
     probability ≥ 1 − δ′ over the policy samples, then the PAC-Bayes bound is applied at δ:
     the guarantee holds with probability ≥ 1 − δ − δ′. ``inputs`` (file paths and hashes) are
-    merged into the recorded ``inputs`` as in ``certify``.
+    recorded for ``verify`` as in ``certify``.
     """
     matrix = as_cost_matrix(sampled_costs, name="sampled_costs")
     delta = float(check_delta(delta))
@@ -527,9 +527,7 @@ def certify_sampled(
         solver={"name": "none", "status": "sampled posterior", "iterations": 0},
         diagnostics={"warnings": [], "n_samples": n_samples, "per_env_draws": per_env_draws},
         created=created or utc_now(),
-        inputs=_merge_inputs(
-            {"costs": {"content_sha256": matrix.sha256, "shape": [n_samples, n]}}, inputs
-        ),
+        inputs=_inputs(matrix, inputs),
         sampled={
             "n_samples": n_samples,
             "n_sampled_policies": matrix.m,

@@ -9,7 +9,8 @@ import sys
 import time
 from pathlib import Path
 
-from ._output import emit_json, fmt
+from ._documents import write_documents
+from ._output import emit_json, fmt, fmt_directed, percent_floor
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -39,7 +40,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--validation", help="held-out cost matrix (same policies, fresh environments)"
     )
-    parser.add_argument("--out", help="folder to write certificate.json (and reports) into")
+    parser.add_argument(
+        "--out",
+        "--report",
+        dest="out",
+        help="folder to write certificate.json, .html and .md into (inputs are referenced by "
+        "paths relative to it, so `pac-certify verify` works on the folder as shipped)",
+    )
     parser.add_argument("--created", help="timestamp to record (default: now, UTC)")
     parser.add_argument("--json", action="store_true", help="print the certificate as JSON")
     parser.set_defaults(handler=run)
@@ -117,37 +124,38 @@ def certify_file(
         created=created,
     )
     elapsed = time.perf_counter() - started
+    written: list[Path] = []
     if out_dir is not None:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        cert.to_json(out_dir / "certificate.json")
+        written = write_documents(cert, out_dir)
     if as_json:
         emit_json(cert.to_dict())
         return 0
     print(summary(cert, elapsed))
-    if out_dir is not None:
-        print(f"wrote {out_dir / 'certificate.json'}")
+    if written:
+        print(f"wrote {', '.join(str(p) for p in written)}")
     return 0
 
 
 def summary(cert, elapsed: float | None = None) -> str:
     """A short human-readable account of a certificate."""
     lines = [
-        f"bound B = {fmt(cert.bound, 5)}  ({cert.bound_kind}, δ = {fmt(cert.delta, 3)}, "
-        f"N = {cert.n_envs}, m = {cert.m})",
+        f"bound B = {fmt_directed(cert.bound, 5, 'up')}  ({cert.bound_kind}, "
+        f"δ = {fmt(cert.delta, 3)}, N = {cert.n_envs}, m = {cert.m})",
         f"empirical cost {fmt(cert.emp_cost, 5)}   KL(q‖q0) {fmt(cert.kl, 5)}   "
         f"effective policies 1/Σq² {fmt(cert.effective_policies, 4)}",
     ]
     if cert.costs_binary and not cert.vacuous:
-        lines.append(f"guaranteed success rate ≥ {1 - cert.bound:.2%}")
+        lines.append(f"guaranteed success rate ≥ {percent_floor(1 - cert.bound)}")
     others = ", ".join(
-        f"{k.removeprefix('pac-bayes-')} {fmt(v['bound'], 5)}" for k, v in cert.bounds.items()
+        f"{k.removeprefix('pac-bayes-')} {fmt_directed(v['bound'], 5, 'up')}"
+        for k, v in cert.bounds.items()
     )
     lines.append(f"all bounds at q: {others}")
     if cert.occam is not None:
         o = cert.occam
         lines.append(
             f"best single policy (Occam, {o['role']}): {o['policy_name']} "
-            f"bound {fmt(o['bound'], 5)}"
+            f"bound {fmt_directed(o['bound'], 5, 'up')}"
         )
     weights = sorted(enumerate(cert.q), key=lambda t: -t[1])[:5]
     top = ", ".join(f"{cert.policy_names[i]}: {w:.3f}" for i, w in weights if w > 0)
@@ -156,7 +164,7 @@ def summary(cert, elapsed: float | None = None) -> str:
         v = cert.validation
         lines.append(
             f"held-out cost {fmt(v['emp_cost'], 5)} on {v['n_test']} envs "
-            f"[{fmt(v['lower'], 4)}, {fmt(v['upper'], 4)}]"
+            f"[{fmt_directed(v['lower'], 4, 'down')}, {fmt_directed(v['upper'], 4, 'up')}]"
             + ("" if v["consistent"] else "  INCONSISTENT with the bound")
         )
     solver = cert.solver
