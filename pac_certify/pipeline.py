@@ -19,14 +19,27 @@ then, once for the whole run:
    are trained by ES on datasets drawn from the first ``prior_fraction``·N real environments and
    certified on the remaining ones.
 
-Work is split into units — one ES training, or one policy × one chunk of environments — each
+Prior policies (``prior.policy``): ``"point"`` (above) uses the ES means μ_i; ``"gaussian"`` uses
+the ES search distributions N(μ_i, diag σ_i²) (the paper's grasp example): step 5 then evaluates
+draws of each prior policy (``DrawUnit``; the matrix only chooses q), and step 6 draws fresh
+policies from each chosen mixture posterior and certifies it with the sampled bound at δ + δ′
+(``pac_certify.pipeline_gaussian``, the argument in ``pac_certify.gaussian_prior``); the baseline
+and every sweep cell the same way, each from its own fresh draws.
+
+After certification the task may contribute pictures (``Task.illustrate``, ``pac_certify.figures``)
+of the posterior's highest-weight prior policy on the first held-out environment: SVG files under
+``figures/``, listed in ``certificate.comparisons["figures"]``.
+
+Work is split into units — one ES training, one policy × one chunk of environments, or one chunk
+of (policy draw, environment) pairs — each
 with its own ``SeedSequence`` spawn key, run on any ``Executor`` and stored atomically in a
 ``RunStore`` as soon as it finishes: a re-run of the same config recomputes only what is missing.
 
 Seeds: environment j of dataset i is drawn from ``SeedSequence(prior.seed, spawn_key=(0, i, j))``,
 ES of dataset i uses ``(1, i)``; real environment j uses ``SeedSequence(real.seed, (2, j))``,
 held-out environment j ``(3, j)``; the baseline's dataset i at N uses ``(4, N, i)`` and its ES
-``(5, N, i)``. So every number is a pure function of the config, whatever the backend.
+``(5, N, i)``; the Gaussian mode's draws use domains 6-12 (``SEED_SCHEME_GAUSSIAN``). So every
+number is a pure function of the config, whatever the backend.
 """
 
 from __future__ import annotations

@@ -8,6 +8,10 @@ generative-prior pipeline (the paper's Alg. 1) needs from a simulator, and nothi
 - ``policy_dim`` and ``initial_params()`` define the policy parameter space Θ ⊆ R^d;
 - ``rollout(params, env)`` runs the policy π_θ in the environment and returns C(π_θ; E).
 
+Optional hooks with working defaults: ``rollout_batch`` / ``evaluate`` / ``rollout_pairs``
+(vectorised versions, which must agree bit for bit with ``rollout``), ``presets`` (named run
+configs) and ``illustrate(params, env)`` (pictures for the report, as matplotlib figures).
+
 Environments are small JSON-serialisable dicts ("specs"), so datasets can be hashed, stored
 and re-run anywhere. Rollouts must be *deterministic*: the same (params, spec) gives the same
 cost bit for bit, in any process, on any machine with the same library versions.

@@ -148,3 +148,43 @@ def test_export_mugs_without_pybullet_names_the_sim_extra(tmp_path):
     assert "pac-certify[sim]" in proc.stderr
     assert "Traceback" not in proc.stderr
     assert not (tmp_path / "m").exists()
+
+
+def test_the_html_report_inlines_the_picture(smoke):
+    root, _, _ = smoke
+    html = (root / "certificate.html").read_text(encoding="utf-8")
+    assert "Mugs, cylinders and one grasp" in html
+    assert "data:image/svg+xml;base64," in html
+    assert "figures/00-mugs-cylinders-and-one-grasp.svg" in (root / "certificate.md").read_text()
+
+
+def test_the_example_script_resumes_the_run_and_prints_the_three_results(smoke):
+    import subprocess
+    import sys
+
+    from conftest import REPO, _env
+
+    root, summary, cert = smoke
+    proc = subprocess.run(
+        [
+            sys.executable,
+            str(REPO / "examples" / "grasp_generative_prior.py"),
+            "--preset",
+            "smoke",
+            "--out",
+            str(root),
+            "--backend",
+            "serial",
+        ],
+        capture_output=True,
+        text=True,
+        env=_env(),
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    out = proc.stdout
+    assert "0 rollouts computed" in out  # everything was reused from the CLI run
+    assert cert["guarantee"] in out
+    assert "data-splitting baseline" in out
+    assert f"held-out validation ({N_TEST} fresh mugs" in out
+    assert f"untrained z = 0: {summary['initial_test_cost']:.3f}" in out

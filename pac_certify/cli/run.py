@@ -17,7 +17,7 @@ from typing import Any
 
 from ..errors import InvalidInputError
 from ._documents import render_documents
-from ._output import emit_json, fmt
+from ._output import emit_json, fmt, fmt_directed
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -193,10 +193,13 @@ def _print_summary(s: dict[str, Any]) -> None:
     else:
         confidence = f"δ = {fmt(s['delta'])}"
     print(
-        f"bound:          B = {fmt(s['bound'], 4)}  ({s['bound_kind']}, {confidence}, "
-        f"N = {s['n_envs']}, m = {s['m']})"
+        f"bound:          B = {fmt_directed(s['bound'], 4, 'up')}  ({s['bound_kind']}, "
+        f"{confidence}, N = {s['n_envs']}, m = {s['m']})"
     )
-    print(f"confidence:     {fmt(1.0 - s['delta'], 6)} (prior policies: {s['prior_policy']})")
+    print(
+        f"confidence:     {fmt_directed(1.0 - s['delta'], 6, 'down')} "
+        f"(prior policies: {s['prior_policy']})"
+    )
     print(f"empirical cost: {fmt(s['emp_cost'], 4)}  KL(q‖q0) = {fmt(s['kl'], 4)}")
     if s["test_cost"] is not None:
         print(
@@ -205,7 +208,7 @@ def _print_summary(s: dict[str, Any]) -> None:
         )
     if s["baseline_bound"] is not None:
         print(
-            f"baseline:       B = {fmt(s['baseline_bound'], 4)}, held-out "
+            f"baseline:       B = {fmt_directed(s['baseline_bound'], 4, 'up')}, held-out "
             f"{fmt(s['baseline_test_cost'], 4)} (data splitting, Veer et al. 2020, same N)"
         )
     if s.get("figures"):
