@@ -493,7 +493,7 @@ def certify_sampled(
     result = bounds.pac_bayes_sampled(
         emp_estimate, n_samples, kl_value, n, delta, delta_prime, kind=kind, xi=xi
     )
-    total = delta + delta_prime
+    total = float(result.delta)  # δ + δ′ rounded up: the stated confidence is never optimistic
     sample_bound = bounds.sample_convergence(emp_estimate, n_samples, delta_prime)
     return Certificate(
         guarantee=guarantee_sentence(

@@ -49,6 +49,7 @@ def test_the_certificate_is_sampled_with_confidence_1_minus_delta_minus_delta_pr
     assert cert["bound_kind"] == "pac-bayes-sampled"
     assert cert["delta_split"] == {"pac-bayes": DELTA, "sample-convergence": DELTA_PRIME}
     assert cert["delta"] == pytest.approx(DELTA + DELTA_PRIME, rel=1e-12)
+    assert Fraction(cert["delta"]) >= Fraction(DELTA) + Fraction(DELTA_PRIME)  # rounded up
     assert f"{1 - DELTA - DELTA_PRIME:g}" in cert["guarantee"]
     assert cert["n_envs"] == N
     assert cert["m"] == SMOKE["prior"]["m"]

@@ -72,7 +72,8 @@ def test_the_certificate_is_a_sampled_one_at_confidence_1_minus_delta_minus_delt
     assert cert["bound_kind"] == "pac-bayes-sampled"
     assert cert["delta_split"] == {"pac-bayes": DELTA, "sample-convergence": DELTA_PRIME}
     assert cert["delta"] == pytest.approx(DELTA + DELTA_PRIME, rel=1e-12)
-    assert cert["delta"] >= DELTA + DELTA_PRIME  # rounded up, never down
+    # rounded up, never down: 1 − delta never overstates the confidence
+    assert Fraction(cert["delta"]) >= Fraction(DELTA) + Fraction(DELTA_PRIME)
     assert "0.99 " in cert["guarantee"]
     sampled = _load(root, "sampled_costs.npy")
     assert sampled.shape == (R, 120)
