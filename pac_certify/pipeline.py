@@ -965,18 +965,24 @@ def run_pipeline(
     names = [f"prior_{i}" for i in range(costs.shape[0])]
     if gaussian:
         main = cells.main
-        sampled_sha = store.write_npy("sampled_costs.npy", main.sampled_costs)
-        sampled_test_sha = store.write_npy("sampled_costs_test.npy", main.validation_costs)
+        inputs = {
+            "costs": {
+                "path": "sampled_costs.npy",
+                "sha256": store.write_npy("sampled_costs.npy", main.sampled_costs),
+            },
+            "selection_costs": {"path": "costs.npy", "sha256": costs_sha},
+            "prior_test_costs": {"path": "costs_test.npy", "sha256": test_sha},
+        }
+        if main.validation_costs is not None:
+            inputs["validation_costs"] = {
+                "path": "sampled_costs_test.npy",
+                "sha256": store.write_npy("sampled_costs_test.npy", main.validation_costs),
+            }
         provenance["sampled_posterior"] = cells.provenance
         certificate = main.certify(
             comparisons=comparisons,
             provenance=provenance,
-            inputs={
-                "costs": {"path": "sampled_costs.npy", "sha256": sampled_sha},
-                "selection_costs": {"path": "costs.npy", "sha256": costs_sha},
-                "validation_costs": {"path": "sampled_costs_test.npy", "sha256": sampled_test_sha},
-                "prior_test_costs": {"path": "costs_test.npy", "sha256": test_sha},
-            },
+            inputs=inputs,
             created=store.created,
         )
     else:

@@ -357,3 +357,19 @@ def test_pictures_are_skipped_with_one_log_line_when_matplotlib_is_missing(tmp_p
     assert "matplotlib" in skipped[0]
     assert "pac-certify[report]" in skipped[0]
     assert not (tmp_path / "r" / "figures").exists()
+
+
+def test_gaussian_mode_without_held_out_envs_or_baseline(tmp_path):
+    config = resolve_config(
+        {**TINY, "real": {"n_envs": 60, "n_test": 0}, "sweep": {"n_envs": []}}
+        | {"baseline": {"enabled": False}},
+        presets=ToyTask().presets(),
+    )
+    result = _run(tmp_path / "r", config=config)
+    cert = json.loads((tmp_path / "r" / "certificate.json").read_text())
+    assert cert["validation"] is None
+    assert cert["comparisons"]["data_splitting"] is None
+    assert "validation_costs" not in cert["inputs"]
+    assert not (tmp_path / "r" / "sampled_costs_test.npy").exists()
+    assert result.sampled_costs.shape == (R, 60)
+    assert result.test_cost is None

@@ -45,7 +45,9 @@ ES (the pipeline's algorithm A) trains a Gaussian search distribution N(μ, diag
 synthetic dataset Ŝ_i of cylinders; the i-th prior policy is that distribution N(μ_i, diag σ_i²)
 (or, for a deterministic prior, its mean μ_i). The posterior is a mixture Σ q_i N(μ_i, σ_i²) over
 the m priors; its KL to the prior mixture is at most KL(q ‖ q0) (data processing), and its empirical
-cost is estimated by sampling z, certified with the sample-convergence bound.
+cost is estimated by sampling z, certified with the sample-convergence bound. The pipeline does
+exactly this with ``[prior] policy = "gaussian"`` (the grasp presets; ``pac_certify.gaussian_prior``
+has the argument).
 """
 
 from __future__ import annotations
