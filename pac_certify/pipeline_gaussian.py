@@ -216,9 +216,12 @@ def certify_cells(runner: _Runner, tables: CostTables) -> GaussianCells:
             "n_envs_total": b.n_envs,
             "n_envs_prior": b.n_prior,
             "n_envs_bound": b.n_envs - b.n_prior,
-            "delta": float(c.delta),
+            "delta": float(c.delta),  # total: δ + δ′, rounded up
             "delta_prime": delta_prime,
+            "delta_split": dict(c.delta_split),
             "posterior_draws": rows,
+            "n_samples": int(c.sampled["n_samples"]),  # posterior_draws · n_envs_bound
+            "emp_cost_bound": float(c.sampled["emp_cost_bound"]),  # sample convergence at δ′
             "q": c.q,
             "test_cost": None if not c.validation else float(c.validation["emp_cost"]),
             "prior_sha256": b.prior_sha256,

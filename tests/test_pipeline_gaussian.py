@@ -144,6 +144,14 @@ def test_every_cell_and_the_baseline_are_certified_from_their_own_draws(serial):
         assert entry["bound_kind"] == "pac-bayes-sampled"
         assert entry["delta"] == pytest.approx(DELTA + DELTA_PRIME)
         assert entry["posterior_draws"] == R
+        assert entry["n_samples"] == R * entry["n_envs_bound"]
+        assert entry["delta_split"] == {"pac-bayes": DELTA, "sample-convergence": DELTA_PRIME}
+        # its bound from its own numbers: sample convergence at δ′, then PAC-Bayes-kl at δ
+        kl_base = ref.kl_categorical(entry["q"], [1 / 3] * 3)
+        assert kl_base <= entry["kl"] <= kl_base + 1e-12
+        c_bar = ref.kl_inv_upper(entry["emp_cost"], mp.log(2 / DELTA_PRIME) / entry["n_samples"])
+        expected = ref.pac_bayes_kl(c_bar, entry["kl"], entry["n_envs_bound"], DELTA)
+        assert expected <= entry["bound"] <= expected + 1e-9
         assert entry["n_envs_prior"] + entry["n_envs_bound"] == entry["n_envs"]
         assert entry["bound"] >= entry["held_out_cost"]
 
