@@ -28,6 +28,7 @@ COMMANDS: tuple[str, ...] = (
     "bound",
     "test_set",
     "tasks",
+    "export_mugs",
 )
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
