@@ -570,19 +570,27 @@ def _baseline_checks(d: Mapping[str, Any], tolerance: float) -> list[Check]:
             f"{base['n_envs_prior']} + {base['n_envs_bound']} = {base['n_envs_total']}",
         ),
     ]
-    if len(base.get("q", [])) > 1 and base.get("emp_cost") is not None:
+    if base.get("bound_kind") == "pac-bayes-sampled":  # a Gaussian-mode (sampled) baseline
+        split = base["delta_split"]
+        res = bounds.pac_bayes_sampled(
+            base["emp_cost"],
+            base["n_samples"],
+            base["kl"],
+            base["n_envs_bound"],
+            split["pac-bayes"],
+            split["sample-convergence"],
+        )
+        how = "sampled PAC-Bayes-kl bound from its Ĉ_L, L, KL, N, δ, δ′"
+    elif len(base.get("q", [])) > 1 and base.get("emp_cost") is not None:
         res = bounds.pac_bayes_bound(
             base["emp_cost"], base["kl"], base["n_envs_bound"], base["delta"], kind="kl"
         )
-        checks.append(
-            _close(
-                "comparisons.data_splitting.bound",
-                base["bound"],
-                res.value,
-                tolerance,
-                "PAC-Bayes-kl bound from its Ĉ, KL, N, δ",
-            )
-        )
+        how = "PAC-Bayes-kl bound from its Ĉ, KL, N, δ"
+    else:
+        return checks
+    checks.append(
+        _close("comparisons.data_splitting.bound", base["bound"], res.value, tolerance, how)
+    )
     return checks
 
 

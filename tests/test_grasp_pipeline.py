@@ -189,3 +189,11 @@ def test_the_example_script_resumes_the_run_and_prints_the_three_results(smoke):
     assert "data-splitting baseline" in out
     assert f"held-out validation ({N_TEST} fresh mugs" in out
     assert f"untrained z = 0: {summary['initial_test_cost']:.3f}" in out
+
+
+def test_the_sampled_run_verifies(smoke, run_cli):
+    root, _, cert = smoke
+    assert cert["comparisons"]["data_splitting"]["bound_kind"] == "pac-bayes-sampled"
+    proc = run_cli("verify", str(root / "certificate.json"))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "comparisons.data_splitting.bound" in proc.stdout
