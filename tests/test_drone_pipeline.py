@@ -61,3 +61,13 @@ def test_example_script_prints_the_papers_table(tmp_path):
     assert "Table I" in proc.stdout
     assert "Fig. 3" in proc.stdout
     assert (tmp_path / "ex" / "certificate.html").is_file()
+
+
+def test_smoke_run_report_shows_an_environment_and_a_rollout(smoke_run):
+    out, _ = smoke_run
+    cert = json.loads((out / "certificate.json").read_text())
+    (figure,) = cert["comparisons"]["figures"]
+    assert figure["title"] == "One environment and one rollout"
+    svg = (out / figure["path"]).read_text()
+    assert svg.lstrip().startswith("<?xml") or svg.lstrip().startswith("<svg")
+    assert "depth image" in figure["caption"]

@@ -146,6 +146,32 @@ class DroneTask(Task):
 
         return PRESETS
 
+    def illustrate(self, params: np.ndarray, env: EnvSpec) -> list[tuple[str, str, Any]]:
+        """The report's picture of the task: one environment and one rollout of ``params``
+        (``plot.plot_rollout``; needs matplotlib, the ``report`` extra)."""
+        from .plot import plot_rollout
+        from .trace import rollout_trace
+
+        trace = rollout_trace(self, params, env)
+        outcome = (
+            f"collided during primitive {trace.collision_step + 1}"
+            if trace.collision_step is not None
+            else f"completed all {self.world.horizon} primitives"
+        )
+        caption = (
+            "Left: top view of one held-out real environment (walls at x = ±5 m, the tilted "
+            "cylinders' footprints at flight height) and the motion primitives the certified "
+            f"policy chose from the start at (0, 0, 2) m; the drone {outcome}. Right: the "
+            "50×50 depth image it saw before its first decision."
+        )
+        return [
+            (
+                "One environment and one rollout",
+                caption,
+                plot_rollout(self, params, env, trace=trace),
+            )
+        ]
+
     def close(self) -> None:
         if self._simulator is not None:
             self._simulator.close()
