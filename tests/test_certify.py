@@ -306,3 +306,18 @@ def test_sampled_certificate_with_per_env_draws_and_mixture_weights():
     assert cert.bound - expected < 1e-8
     with pytest.raises(InvalidInputError, match="below KL"):
         certify_sampled(draws, kl=0.01, delta=0.01, delta_prime=0.01, q=q, prior=prior)
+
+
+def test_cli_hardware_trials_are_reported_and_verify(run_cli, costs, tmp_path):
+    path = save_costs(tmp_path / "costs.npy", as_cost_matrix(costs))
+    (tmp_path / "trials.csv").write_text(",".join(["0"] * 29 + ["1"]) + "\n")  # 29 of 30
+    out = tmp_path / "cert"
+    proc = run_cli(
+        "certify", str(path), "--trials", str(tmp_path / "trials.csv"), "--out", str(out)
+    )
+    assert proc.returncode == 0, proc.stderr
+    v = json.loads((out / "certificate.json").read_text())["validation"]
+    assert v["failures"] == 1
+    assert v["n_test"] == 30
+    assert v["upper"] >= ref.binomial_tail_inv(1, 30, 0.005)
+    assert run_cli("verify", str(out / "certificate.json")).returncode == 0

@@ -41,6 +41,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--validation", help="held-out cost matrix (same policies, fresh environments)"
     )
     parser.add_argument(
+        "--trials",
+        help="outcomes of trials of the deployed posterior, e.g. hardware (one row of 0/1 or "
+        "[0, 1] costs: .csv or .npy); reported with their own interval",
+    )
+    parser.add_argument(
         "--out",
         "--report",
         dest="out",
@@ -63,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
         args.costs,
         prior=args.prior,
         validation=args.validation,
+        trials=args.trials,
         out=args.out,
         delta=args.delta,
         objective=args.objective,
@@ -79,6 +85,7 @@ def certify_file(
     *,
     prior: str | Path | None = None,
     validation: str | Path | None = None,
+    trials: str | Path | None = None,
     out: str | Path | None = None,
     delta: float = 0.01,
     objective: str = "kl",
@@ -102,6 +109,13 @@ def certify_file(
         prior_vec = load_prior(prior, m=matrix.m, policy_names=matrix.policy_names)
         inputs["prior"] = {"path": _relative(str(prior), out_dir), "sha256": file_sha256(prior)}
     held_out = None
+    outcomes = None
+    if trials:
+        outcomes = load_costs(trials)
+        inputs["validation_trials"] = {
+            "path": _relative(str(trials), out_dir),
+            "sha256": file_sha256(trials),
+        }
     if validation:
         held_out = load_costs(validation)
         inputs["validation"] = {
@@ -119,6 +133,7 @@ def certify_file(
         xi=xi,
         family=family or ["pac-bayes"],
         validation_costs=None if held_out is None else held_out.costs,
+        validation_trials=None if outcomes is None else outcomes.costs,
         inputs=inputs,
         provenance={"command": command},
         created=created,
