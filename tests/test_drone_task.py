@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import pickle
 import sys
 
 import numpy as np
@@ -208,14 +207,25 @@ def test_bad_input_is_rejected_with_the_argument_named():
         DroneTask(backend="pybullet", drone_radius=0.1)
 
 
-def test_pybullet_task_survives_pickling(tasks):
+def _evaluate_in_a_worker(task, theta, envs):
+    try:
+        return task.evaluate(theta[None], envs)
+    finally:
+        task.close()
+
+
+def test_pybullet_task_ships_to_a_worker_process(tasks):
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
     task = tasks["pybullet"]
     envs = [task.sample_real(np.random.default_rng([8, i])) for i in range(3)]
     theta = task.initial_params()
     before = task.evaluate(theta[None], envs)
-    clone = pickle.loads(pickle.dumps(task))
-    assert np.array_equal(clone.evaluate(theta[None], envs), before)
-    clone.close()
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=1, mp_context=context) as pool:
+        after = pool.submit(_evaluate_in_a_worker, task, theta, envs).result()
+    assert np.array_equal(after, before)
 
 
 def test_missing_pybullet_names_the_extra(monkeypatch):

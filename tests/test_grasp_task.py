@@ -245,20 +245,28 @@ def test_report_picture_and_pixel_projection(task):
     assert len(image_axes.lines) >= 3  # two fingers and the closing line
 
 
-def test_task_pickles_without_its_client(task):
-    import pickle
+def _rollout_in_a_worker(task, z, env):
+    """Runs in a spawned worker: the task arrived pickled, without a PyBullet client."""
+    try:
+        return task._scene is None, task.rollout(z, env), task.config()
+    finally:
+        task.close()
+
+
+def test_task_ships_to_a_worker_process_without_its_client(task):
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
 
     env = task.sample_real(np.random.default_rng(4))
     z = np.zeros(LATENT_DIM)
     z[0], z[4] = 1.0, 1.0
-    expected = task.rollout(z, env)
-    clone = pickle.loads(pickle.dumps(task))
-    try:
-        assert clone._scene is None  # a fresh client is made on first use
-        assert clone.rollout(z, env) == expected
-        assert clone.config() == task.config()
-    finally:
-        clone.close()
+    expected = task.rollout(z, env)  # the parent's client exists now; it must not travel
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=1, mp_context=context) as pool:
+        fresh, cost, config = pool.submit(_rollout_in_a_worker, task, z, env).result()
+    assert fresh  # a fresh client is made on first use in the worker
+    assert cost == expected
+    assert config == task.config()
 
 
 def test_presets_use_schema_keys_and_the_requested_sizes(task):
