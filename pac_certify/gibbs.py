@@ -154,6 +154,8 @@ def _split(ta: float, tb: float, attempt: int = 0) -> float:
 
 @dataclass(frozen=True)
 class ExactSolution:
+    """The minimiser q = q_λ over all m policies, its temperature λ and the search record."""
+
     q: np.ndarray
     lam: float
     search: FrontierSearch
@@ -185,7 +187,7 @@ def solve_exact(
     grid = np.geomspace(lam_lo, max(lam_hi, 2 * lam_lo), n_grid)
     initial = family.points([0.0, *grid.tolist(), math.inf], objective)
     search = minimize_on_frontier(
-        lambda ts: list(family.points(ts, objective)),
+        lambda ts: family.points(ts, objective),
         objective,
         initial,
         _split,
