@@ -20,7 +20,13 @@ from typing import Any
 from ._json import json_native
 from .errors import InvalidInputError
 
-__all__ = ["SCHEMA_VERSION", "Certificate", "guarantee_sentence", "load_certificate"]
+__all__ = [
+    "SCHEMA_VERSION",
+    "Certificate",
+    "guarantee_sentence",
+    "load_certificate",
+    "read_certificate_json",
+]
 
 SCHEMA_VERSION = "1.0"
 KNOWN_SCHEMA_VERSIONS = ("1.0",)
@@ -150,8 +156,11 @@ def _required(f: Any) -> bool:
     return f.default is MISSING and f.default_factory is MISSING
 
 
-def load_certificate(path: str | Path) -> Certificate:
-    """Read a ``certificate.json``; bad JSON or an unknown schema → ``InvalidInputError``."""
+def read_certificate_json(path: str | Path) -> dict[str, Any]:
+    """The JSON object of a ``certificate.json`` file, not yet checked against any schema.
+
+    A missing file, bad JSON or a non-object raise ``InvalidInputError`` with a one-line message.
+    """
     path = Path(path)
     if not path.is_file():
         raise InvalidInputError(f"certificate file {str(path)!r} does not exist")
@@ -161,4 +170,9 @@ def load_certificate(path: str | Path) -> Certificate:
         raise InvalidInputError(f"certificate file {path.name!r} is not valid JSON: {exc}") from exc
     if not isinstance(data, dict):
         raise InvalidInputError(f"certificate file {path.name!r} must hold a JSON object")
-    return Certificate.from_dict(data)
+    return data
+
+
+def load_certificate(path: str | Path) -> Certificate:
+    """Read a ``certificate.json``; bad JSON or an unknown schema → ``InvalidInputError``."""
+    return Certificate.from_dict(read_certificate_json(path))

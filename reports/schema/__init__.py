@@ -78,16 +78,9 @@ def read_certificate(path: str | Path) -> dict[str, Any]:
     A missing file, bad JSON, a non-object, an unknown version or a missing field raise
     ``InvalidInputError`` with a one-line message.
     """
-    from pac_certify.certificate import Certificate
+    from pac_certify.certificate import Certificate, read_certificate_json
 
-    path = Path(path)
-    if not path.is_file():
-        raise InvalidInputError(f"certificate file {str(path)!r} does not exist")
-    try:
-        raw = json.loads(path.read_text(encoding="utf-8"))
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise InvalidInputError(f"certificate file {path.name!r} is not valid JSON: {exc}") from exc
-    data = upgrade(raw)
+    data = upgrade(read_certificate_json(path))
     Certificate.from_dict(data)  # every field present
     return data
 
