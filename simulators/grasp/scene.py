@@ -1,21 +1,40 @@
-"""The PyBullet scene: one DIRECT client per process with the Panda, a table and one object.
+"""The PyBullet episode: approach, guarded descent, grasp, lift 10 cm, hold 2 s, judge.
 
-The client, the Panda (``franka_panda/panda.urdf`` from ``pybullet_data``) and the table are
-created once and reused; a rollout only swaps the object body and resets every joint, so nothing
-is reconnected or reloaded. Everything that carries state between rollouts is reset explicitly:
-joint positions, velocities and motor targets, the finger joints, and the object body (removed,
-so its contact manifolds go with it). PyBullet reuses the freed body id, the overlapping pairs are
-sorted (``deterministicOverlappingPairs``) and inverse kinematics always starts from the same
-joint state, so a rollout's outcome does not depend on what the process simulated before.
+One DIRECT client per scene holds the table (a plane at z = 0), the gripper (``robot``) and at
+most one object. A rollout swaps the object and restarts the gripper; nothing is reconnected or
+reloaded, and everything that carries state between rollouts is recreated (the object body with
+its contact manifolds, the gripper's constraints with their warm-start impulses, joint states and
+motor targets), overlapping pairs are sorted (``deterministicOverlappingPairs``), so a rollout's
+outcome does not depend on what the process simulated before.
 
-Physics runs at 240 Hz with gravity. Bullet multiplies the two bodies' friction coefficients, so
-the finger (1.0, from the URDF) on an object (``OBJECT_FRICTION``) gives μ = 0.8, and an object on
-the table (``TABLE_FRICTION``) μ = 0.4.
+The episode (``GraspScene.execute``), every motion simulated at ``EpisodeSettings.time_step``:
 
-The arm is made invisible to the camera (alpha 0): TinyRenderer then skips its visual meshes and
-a 128×128 depth image of table + object costs ~3.6 ms instead of ~20 ms (measured, even with the
-arm parked outside the view); the object and the table are the only things the camera sees, as if
-the image were taken before the arm entered the view.
+1. the camera image is taken of the initial scene (the gripper is invisible to the camera);
+2. the open gripper starts at rest at ``start_height`` above the grasp point, in free space above
+   any object the task accepts (checked: it must touch nothing);
+3. **approach** straight down at ``approach_speed`` to ``approach_margin`` above the top of the
+   object *as the camera saw it*, then **descend** at ``descend_speed`` to the grasp height; both
+   are guarded moves: they stop where the gripper presses down on the object or the table with
+   more than ``guard_force`` (a finger landing on a rim), as a real arm's contact detection does;
+4. **close** the fingers (≤ 0.2 m/s, ``grip_force`` each) until they stop;
+5. **lift** 10 cm (``lift_height``) in ``lift_time`` on a smooth cosine profile;
+6. **hold** for ``hold_time`` (2 s);
+7. success: the object's lowest point is ≥ ``success_height`` (8 cm) above the table and it does
+   not touch the table. An object that slips out of the fingers during the lift or the hold, or
+   hangs lower than 8 cm, fails.
+
+Speed without cutting corners (``benchmarks/bench_grasp.py`` measures each): the physics runs at
+120 Hz with 50 solver iterations, the static hold at 60 Hz (``--fidelity`` compares the
+outcomes with a 480 Hz, 100-iteration reference and with the whole Panda arm); the object starts asleep on the table (a resting body
+costs nothing until the gripper touches it, which wakes it: the mug's ~25 table contacts are
+otherwise solved every step of the approach); the gripper is the Franka Hand on a Cartesian
+controller (``robot``); the table is a plane; collision shapes are built once per object and
+process.
+
+Friction: Bullet multiplies the two bodies' coefficients: a finger (1.0) on an object
+(``ObjectGeometry.friction``, 0.8 unless the object says otherwise) gives μ = 0.8, an object on
+the table (``TABLE_FRICTION``) 0.4. Friction is the cone model (``enableConeFriction``), not the
+cheaper pyramid, which lets contacts hold up to √2 times more along the diagonals.
 """
 
 from __future__ import annotations
@@ -23,55 +42,62 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import math
-import os
 import shutil
 import tempfile
+import time
 from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
 import pybullet as pb
-import pybullet_data
 from scipy.spatial import ConvexHull
 
 from .camera import DepthCamera
-from .shapes import FINGER_TIP_BELOW_TARGET, ObjectGeometry
+from .robot import ROBOTS
+from .shapes import ObjectGeometry
 
-__all__ = ["EpisodeTiming", "Grasp", "GraspOutcome", "GraspScene"]
+__all__ = ["EpisodeSettings", "Grasp", "GraspOutcome", "GraspScene"]
 
-TIME_STEP = 1.0 / 240.0
 GRAVITY = 9.81
-OBJECT_FRICTION = 0.8
 TABLE_FRICTION = 0.5
-ARM_JOINTS = (0, 1, 2, 3, 4, 5, 6)
-FINGER_JOINTS = (9, 10)
-GRASP_LINK = 11  # panda_grasptarget: 10.5 cm below the hand, between the finger pads
-ARM_FORCES = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
-#: joint configuration the arm is reset to before every rollout (and the IK seed); the hand is
-#: then ~40 cm above the table, well outside the camera's view of the workspace
-PARK_POSE = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)
-FINGER_OPEN = 0.04
-#: finger speed limit, m/s (the URDF's; PyBullet does not apply it by itself: unlimited, the
-#: fingers hit the object at ~0.7 m/s and sink 3-5 mm into it in one step)
-FINGER_SPEED = 0.2
-TABLE_HALF_EXTENTS = (0.45, 0.45, 0.025)
-TABLE_CENTER = (0.45, 0.0, -0.025)  # table top at z = 0; the Panda's base stands on it at (0,0)
 SHAPE_CACHE_SIZE = 256
-IK_ROUNDS = 4
 
 
-def _wrap(angle: float) -> float:
-    """Angle in [-π, π)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+@dataclass(frozen=True)
+class EpisodeSettings:
+    """Simulation settings and the timing of one grasp episode (SI units)."""
+
+    time_step: float = 1.0 / 120.0
+    solver_iterations: int = 50
+    solver_residual: float = 1e-7  # the solver stops iterating once its residual is below this
+    start_height: float = 0.22  # fingertips above the table where the approach starts
+    approach_speed: float = 0.3
+    approach_margin: float = 0.02  # the slow descent starts this far above the observed top
+    descend_speed: float = 0.1
+    guard_force: float = 10.0  # N pressing down, averaged over guard_window, stops the descent
+    guard_window: float = 0.025  # s (a force sensor's low-pass; makes the guard dt-independent)
+    grip_force: float = 35.0  # N per finger (the Franka Hand: 70 N continuous in all)
+    close_time: float = 0.5  # at most; the fingers travel ≤ 4 cm at 0.2 m/s
+    still_speed: float = 0.005  # m/s: the close ends once the fingers are slower than this...
+    still_steps: int = 3  # ...for this many steps
+    lift_height: float = 0.10  # the paper lifts by 10 cm
+    lift_time: float = 0.5
+    hold_time: float = 2.0
+    #: the static hold runs at this coarser step (None: ``time_step``): on 100 random grasps the
+    #: outcomes were identical to holding at 120 Hz (``bench_grasp.py --fidelity``)
+    hold_time_step: float | None = 1.0 / 60.0
+    success_height: float = 0.08  # lowest point of the object at the end, above the table
+
+    def steps(self, seconds: float) -> int:
+        return max(1, round(seconds / self.time_step))
 
 
 @dataclass(frozen=True)
 class Grasp:
-    """A top-down grasp: where the point between the finger pads goes, and the closing direction.
+    """A top-down grasp: fingertip position and the fingers' closing direction (yaw, rad).
 
-    ``height`` is the height of the grasp target (between the finger pads, 7.2 mm above the
-    fingertips) above the table; ``yaw`` is the angle of the fingers' closing direction in the
-    table plane (the gripper is symmetric, so yaw and yaw + π are the same grasp).
+    ``height`` is the fingertips' height above the table; the gripper is symmetric, so ``yaw``
+    and ``yaw + π`` are the same grasp.
     """
 
     x: float
@@ -81,84 +107,57 @@ class Grasp:
 
 
 @dataclass(frozen=True)
-class EpisodeTiming:
-    """How many simulation steps each phase of the episode takes (at 240 Hz), and its forces.
-
-    The defaults are the fewest steps measured to reproduce a slow reference episode (descend at
-    5 cm/s, close for 0.4 s, lift over 1 s, hold 1 s; ``benchmarks/bench_grasp.py --fidelity``):
-    on 300 random near-centre grasps of cylinders and mugs the default (~90-120 steps) agrees with
-    the reference on 93.0 % of grasps, while the reference agrees with itself on only 96.0 % when
-    the grasp moves by 0.1 mm (the contact physics' own sensitivity); the success rates are 85.0 %
-    vs 86.0 % (9 grasps flip one way, 12 the other). 2.5× more steps (232) reach only 94.0 %.
-    """
-
-    descend_speed: float = 0.25  # m/s; the descent takes ceil(distance / speed / dt) steps
-    close: int = 72  # at most; the fingers travel ≤ 4 cm at 0.2 m/s = 48 steps
-    settle: int = 6  # the close ends once the fingers have been still this many steps
-    finger_rest_speed: float = 0.005  # m/s: a finger slower than this is still
-    lift: int = 30
-    hold: int = 6
-    lift_height: float = 0.10  # the paper lifts by 10 cm
-    grip_force: float = 40.0  # N per finger
-    clearance: float = 0.01  # the descent starts this far above the object's top
-    guard_force: float = 15.0  # N: the descent stops when the gripper presses down this hard
-    min_clearance: float = 0.02  # success needs the object's lowest point this high at the end
-    # and the object sinking in the fingers slower than this (inf: off; it did not improve the
-    # agreement with the reference)
-    slip_speed: float = float("inf")
-
-    def descend_steps(self, distance: float) -> int:
-        return max(1, math.ceil(distance / (self.descend_speed * TIME_STEP) - 1e-9))
-
-
-@dataclass(frozen=True)
 class GraspOutcome:
-    """Result of one grasp: success, the object's final lowest point, steps simulated."""
+    """Result of one episode."""
 
     success: bool
-    object_bottom: float  # lowest point of the object's bounding box at the end, m above table
-    touching: bool  # the object touches the gripper at the end
-    slip_speed: float  # how fast the object sinks relative to the grasp target at the end, m/s
-    steps: int
+    object_bottom: float  # lowest point of the object at the end, m above the table
+    on_table: bool  # the object touches the table at the end
+    held: bool  # the object touches the gripper at the end
+    guarded_stop: bool  # the descent stopped on contact before the grasp height
+    grasp_height: float  # fingertip height where the fingers closed
+    opening: float  # distance between the finger pads at the end of the close, m
+    steps: int  # physics steps simulated
 
 
 class GraspScene:
-    """A PyBullet DIRECT client holding the Panda, the table and (at most) one object."""
+    """A PyBullet DIRECT client with the table, a gripper and (at most) one object."""
 
-    def __init__(self, camera: DepthCamera | None = None, *, timing: EpisodeTiming | None = None):
+    def __init__(
+        self,
+        camera: DepthCamera | None = None,
+        *,
+        settings: EpisodeSettings | None = None,
+        robot: str = "hand",
+    ):
+        if robot not in ROBOTS:
+            raise ValueError(f"robot must be one of {', '.join(ROBOTS)}, got {robot!r}")
         self.camera = camera or DepthCamera()
-        self.timing = timing or EpisodeTiming()
+        self.settings = settings or EpisodeSettings()
         self._client = pb.connect(pb.DIRECT)
         self._tmp = tempfile.mkdtemp(prefix="pac-certify-grasp-")
         self._shapes: OrderedDict[str, tuple[int, int]] = OrderedDict()
         self._object: int | None = None
-        self._object_key: str | None = None
+        self._geometry: ObjectGeometry | None = None
+        #: CPU seconds spent in each phase of ``execute`` (for benchmarks)
+        self.phase_seconds: dict[str, float] = {}
         c = self._kw
-        pb.resetSimulation(**c)
         pb.setPhysicsEngineParameter(
-            fixedTimeStep=TIME_STEP, deterministicOverlappingPairs=1, numSolverIterations=50, **c
-        )
-        pb.setGravity(0.0, 0.0, -GRAVITY, **c)
-        self.arm = pb.loadURDF(
-            os.path.join(pybullet_data.getDataPath(), "franka_panda", "panda.urdf"),
-            [0.0, 0.0, 0.0],
-            useFixedBase=True,
+            fixedTimeStep=self.settings.time_step,
+            numSolverIterations=self.settings.solver_iterations,
+            solverResidualThreshold=self.settings.solver_residual,
+            deterministicOverlappingPairs=1,
+            enableConeFriction=1,
             **c,
         )
-        for link in range(-1, pb.getNumJoints(self.arm, **c)):
-            pb.changeVisualShape(self.arm, link, rgbaColor=[1.0, 1.0, 1.0, 0.0], **c)
-        info = [pb.getJointInfo(self.arm, j, **c) for j in ARM_JOINTS]
-        self._lower = [i[8] for i in info]
-        self._upper = [i[9] for i in info]
-        table_col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=TABLE_HALF_EXTENTS, **c)
-        table_vis = pb.createVisualShape(
-            pb.GEOM_BOX, halfExtents=TABLE_HALF_EXTENTS, rgbaColor=[0.6, 0.5, 0.4, 1.0], **c
+        pb.setGravity(0.0, 0.0, -GRAVITY, **c)
+        plane = pb.createCollisionShape(pb.GEOM_PLANE, **c)
+        visual = pb.createVisualShape(
+            pb.GEOM_BOX, halfExtents=[0.45, 0.45, 0.001], rgbaColor=[0.6, 0.5, 0.4, 1.0], **c
         )
-        self.table = pb.createMultiBody(0.0, table_col, table_vis, TABLE_CENTER, **c)
+        self.table = pb.createMultiBody(0.0, plane, visual, [0.0, 0.0, 0.0], **c)
         pb.changeDynamics(self.table, -1, lateralFriction=TABLE_FRICTION, **c)
-        self.reset_arm()
-        park = pb.getLinkState(self.arm, GRASP_LINK, computeForwardKinematics=1, **c)[5]
-        self._park_hand_yaw = pb.getEulerFromQuaternion(park)[2]
+        self.robot = ROBOTS[robot](self._client, self._tmp)
 
     # ------------------------------------------------------------------ plumbing
 
@@ -171,8 +170,11 @@ class GraspScene:
         return self._client
 
     def close(self) -> None:
-        """Disconnect the client and delete the temporary collision files; safe to call twice."""
+        """Disconnect the client and delete the temporary files; safe to call twice."""
         if self._client is not None:
+            if hasattr(self.robot, "close_twin"):
+                with contextlib.suppress(pb.error):
+                    self.robot.close_twin()
             with contextlib.suppress(pb.error):
                 pb.disconnect(physicsClientId=self._client)
             self._client = None
@@ -184,10 +186,10 @@ class GraspScene:
         with contextlib.suppress(Exception):
             self.close()
 
-    # ------------------------------------------------------------------ object
+    # ------------------------------------------------------------------ the object
 
     def _shape_ids(self, key: str, geometry: ObjectGeometry) -> tuple[int, int]:
-        """Collision + visual shape ids of an object, built once per process (LRU-cached)."""
+        """Collision + visual shape ids of an object, built once per scene (LRU bookkeeping)."""
         if key in self._shapes:
             self._shapes.move_to_end(key)
             return self._shapes[key]
@@ -202,8 +204,7 @@ class GraspScene:
             lines += [f"f {a + offset} {b + offset} {d + offset}" for a, b, d in hull.simplices]
             offset += len(points)
         text = "\n".join(lines) + "\n"
-        name = hashlib.sha256(text.encode()).hexdigest()[:32]
-        path = os.path.join(self._tmp, f"{name}.obj")
+        path = f"{self._tmp}/{hashlib.sha256(text.encode()).hexdigest()[:32]}.obj"
         with open(path, "w", encoding="ascii") as fh:
             fh.write(text)
         col = pb.createCollisionShape(pb.GEOM_MESH, fileName=path, **c)
@@ -217,16 +218,20 @@ class GraspScene:
         if col < 0 or vis < 0:
             raise RuntimeError(f"PyBullet could not build the shapes of {geometry.name}")
         self._shapes[key] = (col, vis)
-        # PyBullet refuses to free a shape it considers in use, so the cache only stops growing
-        # past SHAPE_CACHE_SIZE entries' worth of bookkeeping, never frees (shapes are small)
+        # PyBullet cannot free a shape it may still use, so the cache only bounds its own
+        # bookkeeping; shapes are small
         while len(self._shapes) > SHAPE_CACHE_SIZE:
             self._shapes.popitem(last=False)
         return col, vis
 
     def place_object(self, key: str, geometry: ObjectGeometry, x: float, y: float, yaw: float):
-        """Remove the previous object and put ``geometry`` upright at (x, y) with ``yaw``."""
+        """Park the gripper, remove the previous object and stand ``geometry`` at (x, y, yaw).
+
+        The object starts asleep: at rest on the table, it is simulated from the first contact.
+        """
         c = self._kw
         self.remove_object()
+        self.robot.park()
         col, vis = self._shape_ids(key, geometry)
         self._object = pb.createMultiBody(
             baseMass=geometry.mass,
@@ -240,187 +245,159 @@ class GraspScene:
         pb.changeDynamics(
             self._object,
             -1,
-            lateralFriction=OBJECT_FRICTION,
+            lateralFriction=geometry.friction,
+            spinningFriction=1.0,  # the finger's torsion radius is the product (see robot)
             localInertiaDiagonal=list(geometry.inertia_diagonal),
+            activationState=pb.ACTIVATION_STATE_ENABLE_SLEEPING,
             **c,
         )
-        self._object_key = key
-        self._object_top = geometry.top_height
+        pb.changeDynamics(self._object, -1, activationState=pb.ACTIVATION_STATE_SLEEP, **c)
+        self._geometry = geometry
+        self._hull_points = np.vstack(geometry.convex_parts)
         return self._object
 
     def remove_object(self) -> None:
         if self._object is not None:
             pb.removeBody(self._object, **self._kw)
             self._object = None
-            self._object_key = None
+            self._geometry = None
 
-    # ------------------------------------------------------------------ arm
-
-    def reset_arm(self, joints=PARK_POSE, fingers: float = FINGER_OPEN) -> None:
-        """Teleport the arm to ``joints`` at rest and hold it there (motor targets reset too)."""
+    def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """(origin of the object's frame, 3×3 rotation) in the world."""
         c = self._kw
-        for j, q in zip(ARM_JOINTS, joints, strict=True):
-            pb.resetJointState(self.arm, j, float(q), targetVelocity=0.0, **c)
-        for j in FINGER_JOINTS:
-            pb.resetJointState(self.arm, j, fingers, targetVelocity=0.0, **c)
-        self._command(np.asarray(joints, dtype=np.float64), fingers, 100.0)
+        com, orn = pb.getBasePositionAndOrientation(self._object, **c)
+        rot = np.asarray(pb.getMatrixFromQuaternion(orn), dtype=np.float64).reshape(3, 3)
+        origin = np.asarray(com) - rot @ np.asarray(self._geometry.center_of_mass)
+        return origin, rot
 
-    def _command(self, joints: np.ndarray, fingers: float, finger_force: float) -> None:
-        c = self._kw
-        pb.setJointMotorControlArray(
-            self.arm,
-            ARM_JOINTS,
-            pb.POSITION_CONTROL,
-            targetPositions=joints.tolist(),
-            targetVelocities=[0.0] * 7,
-            forces=ARM_FORCES,
-            **c,
-        )
-        for j in FINGER_JOINTS:  # the array call has no maxVelocity
-            pb.setJointMotorControl2(
-                self.arm,
-                j,
-                pb.POSITION_CONTROL,
-                targetPosition=fingers,
-                force=finger_force,
-                maxVelocity=FINGER_SPEED,
-                **c,
-            )
-
-    def inverse_kinematics(self, x: float, y: float, z: float, yaw: float) -> np.ndarray:
-        """Joint angles putting the grasp target at (x, y, z), pointing down, closing along yaw.
-
-        The fingers close along the hand's y axis; pointing down (roll π), the closing direction
-        is at (hand yaw − π/2). The gripper is symmetric, so of the two hand yaws that give the
-        closing line ``yaw`` the one nearer the park pose's hand yaw is used (it keeps joint 7 away
-        from its limits). Solved from ``PARK_POSE`` and refined from its own solution until the
-        grasp target is within 0.1 mm (at most ``IK_ROUNDS`` rounds), so it is deterministic.
-        """
-        c = self._kw
-        hand_yaw = yaw + math.pi / 2.0
-        if abs(_wrap(hand_yaw - self._park_hand_yaw)) > math.pi / 2.0:
-            hand_yaw -= math.pi
-        orientation = pb.getQuaternionFromEuler([math.pi, 0.0, hand_yaw])
-        ranges = [u - lo for lo, u in zip(self._lower, self._upper, strict=True)]
-        seed = np.asarray(PARK_POSE, dtype=np.float64)
-        for _ in range(IK_ROUNDS):
-            for j, q in zip(ARM_JOINTS, seed, strict=True):
-                pb.resetJointState(self.arm, j, float(q), targetVelocity=0.0, **c)
-            q = pb.calculateInverseKinematics(
-                self.arm,
-                GRASP_LINK,
-                [x, y, z],
-                orientation,
-                lowerLimits=self._lower,
-                upperLimits=self._upper,
-                jointRanges=ranges,
-                restPoses=list(PARK_POSE),
-                maxNumIterations=200,
-                residualThreshold=1e-7,
-                **c,
-            )
-            seed = np.asarray(q[:7], dtype=np.float64)
-            for j, q in zip(ARM_JOINTS, seed, strict=True):
-                pb.resetJointState(self.arm, j, float(q), targetVelocity=0.0, **c)
-            reached = pb.getLinkState(self.arm, GRASP_LINK, computeForwardKinematics=1, **c)[4]
-            if math.dist(reached, (x, y, z)) < 1e-4:
-                break
-        return seed
+    def object_bottom(self) -> float:
+        """Lowest point of the object's collision geometry, m above the table."""
+        origin, rot = self.object_pose()
+        return float((self._hull_points @ rot[2] + origin[2]).min())
 
     # ------------------------------------------------------------------ sensing and acting
 
     def render_depth(self) -> np.ndarray:
-        """Metric depth image of the table and the object (the arm is invisible to the camera)."""
+        """Metric depth image of the table and the object (the gripper is invisible)."""
         return self.camera.render(pb, self._client)
 
-    def execute(self, grasp: Grasp) -> GraspOutcome:
-        """Run the episode: above the grasp, descend, close, lift, hold; judge the lift.
-
-        The arm is teleported (joint reset) to the grasp pose raised to ``clearance`` above the
-        object's top: free-space motion above the object cannot change the outcome, so it is not
-        simulated. The descent (at ``descend_speed``) is a guarded move: it stops where the
-        gripper first presses down on the object or the table with more than ``guard_force``
-        (a finger landing on a rim), as the real arm's contact detection would, instead of
-        pushing the finger through the rim. The fingers then close (at most 0.2 m/s, with
-        ``grip_force``), the arm lifts by ``lift_height`` and holds. Success: at the end the
-        object touches the gripper, not the table, and its lowest point is above
-        ``min_clearance``.
-        """
-        if self._object is None:
-            raise RuntimeError("place_object() first")
-        c, t = self._kw, self.timing
-        yaw = float(grasp.yaw)
-        start = max(grasp.height, self._object_top + t.clearance + FINGER_TIP_BELOW_TARGET)
-        q_start = self.inverse_kinematics(grasp.x, grasp.y, start, yaw)
-        q_grasp = self.inverse_kinematics(grasp.x, grasp.y, grasp.height, yaw)
-        q_lift = self.inverse_kinematics(grasp.x, grasp.y, grasp.height + t.lift_height, yaw)
-        self.reset_arm(q_start, FINGER_OPEN)
-        steps = 0
-        n_descend = t.descend_steps(start - grasp.height)
-        q_held, guarded = q_grasp, False
-        for i in range(n_descend):
-            s = (i + 1) / n_descend
-            q_target = q_start + s * (q_grasp - q_start)
-            self._command(q_target, FINGER_OPEN, 100.0)
-            pb.stepSimulation(**c)
-            steps += 1
-            if self._pressing_down() > t.guard_force:
-                # a guarded move, as the real arm's contact detection does: stop where it is
-                q_held, guarded = self._arm_joints(), True
-                break
-        if guarded:
-            here = pb.getLinkState(self.arm, GRASP_LINK, computeForwardKinematics=1, **c)[4]
-            q_lift = self.inverse_kinematics(grasp.x, grasp.y, here[2] + t.lift_height, yaw)
-        self._command(q_held, 0.0, t.grip_force)
-        still = 0
-        for _ in range(t.close):  # until the fingers have stopped for `settle` steps
-            pb.stepSimulation(**c)
-            steps += 1
-            speeds = [abs(st[1]) for st in pb.getJointStates(self.arm, FINGER_JOINTS, **c)]
-            still = still + 1 if max(speeds) < t.finger_rest_speed else 0
-            if still >= t.settle:
-                break
-        q_grasp = q_held
-        for i in range(t.lift):
-            s = (i + 1) / t.lift
-            self._command(q_grasp + s * (q_lift - q_grasp), 0.0, t.grip_force)
-            pb.stepSimulation(**c)
-            steps += 1
-        for _ in range(t.hold):
-            pb.stepSimulation(**c)
-            steps += 1
-        bottom = float(pb.getAABB(self._object, -1, **c)[0][2])
-        touching = len(pb.getContactPoints(self.arm, self._object, **c)) > 0
-        on_table = len(pb.getContactPoints(self.table, self._object, **c)) > 0
-        v_obj = np.asarray(pb.getBaseVelocity(self._object, **c)[0])
-        v_hand = np.asarray(pb.getLinkState(self.arm, GRASP_LINK, computeLinkVelocity=1, **c)[6])
-        slipping = float(v_hand[2] - v_obj[2]) > t.slip_speed
-        success = touching and not on_table and bottom > t.min_clearance and not slipping
-        return GraspOutcome(
-            success=success,
-            object_bottom=bottom,
-            touching=touching,
-            slip_speed=float(v_hand[2] - v_obj[2]),
-            steps=steps,
-        )
-
-    def _arm_joints(self) -> np.ndarray:
-        states = pb.getJointStates(self.arm, ARM_JOINTS, **self._kw)
-        return np.array([st[0] for st in states], dtype=np.float64)
+    def _touching(self, other: int) -> bool:
+        return len(pb.getContactPoints(self.robot.body, other, **self._kw)) > 0
 
     def _pressing_down(self) -> float:
-        """Total normal force (N) with which the gripper presses down on the object or the table.
+        """Total normal force (N) with which the gripper presses down on the object or table.
 
-        Contacts whose normal (from the other body towards the arm) points up, i.e. a finger
-        resting on a rim or on the table, count; side contacts of the fingers do not.
+        Contacts whose normal (from the other body towards the gripper) points up count: a
+        finger resting on a rim or on the table; a finger's side contacts do not.
         """
         force = 0.0
         for other in (self._object, self.table):
-            for cp in pb.getContactPoints(self.arm, other, **self._kw):
+            for cp in pb.getContactPoints(self.robot.body, other, **self._kw):
                 if cp[7][2] > 0.5:
                     force += cp[9]
         return force
 
-    def object_pose(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
-        pos, orn = pb.getBasePositionAndOrientation(self._object, **self._kw)
-        return tuple(pos), tuple(orn)
+    def _guarded_move(self, x, y, yaw, z_from: float, z_to: float, speed: float) -> tuple:
+        """Straight down from ``z_from`` to ``z_to`` at ``speed``; stop on contact.
+
+        The stop condition is the pressing-down force averaged over ``guard_window`` seconds: a
+        blocked gripper pushes with the controller's force for the whole window, while the
+        impulse of a finger brushing over a rim (m·v, the same at any time step) is spread over
+        it instead of being read as m·v/dt.
+
+        Returns (fingertip height where the move ended, stopped on contact, steps).
+        """
+        if z_to >= z_from:
+            return z_from, False, 0
+        s, c = self.settings, self._kw
+        n = max(1, math.ceil((z_from - z_to) / (speed * s.time_step) - 1e-9))
+        window = [0.0] * s.steps(s.guard_window)
+        for i in range(n):
+            z = z_from + (i + 1) / n * (z_to - z_from)
+            self.robot.move_to(x, y, z, yaw)
+            pb.stepSimulation(**c)
+            window[i % len(window)] = self._pressing_down()
+            if math.fsum(window) > s.guard_force * len(window):
+                here = self.robot.tip_height()
+                self.robot.move_to(x, y, here, yaw)  # stop where it is
+                return here, True, i + 1
+        return z_to, False, n
+
+    def execute(self, grasp: Grasp, observed_top: float) -> GraspOutcome:
+        """Run the episode for ``grasp``; ``observed_top`` is the object's top as the camera saw
+        it (m above the table), where the slow descent begins."""
+        if self._object is None:
+            raise RuntimeError("place_object() first")
+        s, c, robot = self.settings, self._kw, self.robot
+        clock = [time.process_time()]
+        timing = self.phase_seconds
+
+        def lap(phase: str) -> None:
+            now = time.process_time()
+            timing[phase] = timing.get(phase, 0.0) + now - clock[0]
+            clock[0] = now
+
+        x, y, yaw = float(grasp.x), float(grasp.y), float(grasp.yaw)
+        goal = float(np.clip(grasp.height, 0.0, s.start_height))
+        robot.start(x, y, s.start_height, yaw)
+        pb.performCollisionDetection(**c)
+        if self._touching(self._object) or self._touching(self.table):
+            raise RuntimeError(
+                f"the gripper's start pose {s.start_height} m above the table touches the scene"
+            )
+        slow_from = float(np.clip(observed_top + s.approach_margin, goal, s.start_height))
+        z, stopped, steps = self._guarded_move(
+            x, y, yaw, s.start_height, slow_from, s.approach_speed
+        )
+        if not stopped:
+            z, stopped, n = self._guarded_move(x, y, yaw, slow_from, goal, s.descend_speed)
+            steps += n
+        grasp_height = z
+        lap("approach")
+        # the object is awake if the gripper touched it; from now on it must never sleep (a
+        # sleeping body would hide a slow slip)
+        pb.changeDynamics(
+            self._object, -1, activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING, **c
+        )
+        robot.drive_fingers(0.0, s.grip_force)
+        still = 0
+        for _ in range(s.steps(s.close_time)):
+            pb.stepSimulation(**c)
+            steps += 1
+            still = still + 1 if robot.finger_speed() < s.still_speed else 0
+            if still >= s.still_steps:
+                break
+        opening = robot.finger_opening()
+        lap("close")
+        n = s.steps(s.lift_time)
+        for i in range(n):
+            rise = 0.5 - 0.5 * math.cos(math.pi * (i + 1) / n)
+            robot.move_to(x, y, z + s.lift_height * rise, yaw)
+            pb.stepSimulation(**c)
+        steps += n
+        lap("lift")
+        if s.hold_time_step:
+            pb.setPhysicsEngineParameter(fixedTimeStep=s.hold_time_step, **c)
+            nh = max(1, round(s.hold_time / s.hold_time_step))
+        else:
+            nh = s.steps(s.hold_time)
+        for _ in range(nh):
+            pb.stepSimulation(**c)
+        steps += nh
+        if s.hold_time_step:
+            pb.setPhysicsEngineParameter(fixedTimeStep=s.time_step, **c)
+        pb.performCollisionDetection(**c)
+        bottom = self.object_bottom()
+        on_table = len(pb.getContactPoints(self.table, self._object, **c)) > 0
+        lap("hold")
+        return GraspOutcome(
+            success=bool(bottom >= s.success_height and not on_table),
+            object_bottom=bottom,
+            on_table=on_table,
+            held=self._touching(self._object),
+            guarded_stop=stopped,
+            grasp_height=grasp_height,
+            opening=opening,
+            steps=steps,
+        )
+

@@ -76,6 +76,7 @@ class ObjectGeometry:
     inertia_diagonal: tuple[float, float, float]  # kg m² about the centre of mass
     top_height: float  # highest point above the table, m
     info: dict[str, Any] = field(default_factory=dict, compare=False)
+    friction: float = 0.8  # Bullet's lateral friction coefficient of the object's surface
 
     def trimesh(self):  # -> trimesh.Trimesh (imported lazily)
         """The render mesh as a ``trimesh.Trimesh``."""
