@@ -1,146 +1,181 @@
-"""Grasp task speed: rollouts/s on one core, where the time goes, V-HACD build vs cache hit.
+"""Grasp task speed: CPU time per rollout (camera and network included), where it goes, and the
+same grasps in a slow reference episode.
 
-    PYTHONPATH=. python benchmarks/bench_grasp.py            # ~1 min
-    PYTHONPATH=. python benchmarks/bench_grasp.py --fidelity 200   # + step-count check (~5 min)
+    PYTHONPATH=. python benchmarks/bench_grasp.py                 # ~2 min on one core
+    PYTHONPATH=. python benchmarks/bench_grasp.py --fidelity 200  # + outcome agreement (~10 min)
 
-Reports (one process, one core):
-- cold rollouts/s (first time each environment is seen: object built, depth image rendered) and
-  warm rollouts/s (features cached, as in ES and in the cost matrix where every env meets many
-  policies), for generated cylinders and for mugs;
-- the share of the time in setup (object swap, arm reset), camera, policy and physics (stepping
-  plus the three inverse-kinematics solves);
-- in-run baselines, as ratios: the default episode against a slow reference episode (descend at
-  5 cm/s, close for a full 0.4 s, lift over 1 s, hold 1 s), and the 128×128 depth image with the Panda
-  invisible to the camera (the default) against the Panda visible;
-- V-HACD: build time of one mug exported as OBJ, and the cache-hit time;
-- with ``--fidelity N``: on N random grasps, how often the default (few-steps) episode agrees
-  with the slow reference, next to how often the reference agrees with itself when the grasp is
-  moved by 0.1 mm (the simulator's own sensitivity: no shorter episode can do better than that).
+One process, one core; every time is CPU time (``time.process_time``) beside wall time, so a
+loaded machine inflates the wall column, not the CPU one. Rows:
+
+- **cold** rollouts: every environment new (object built, image rendered, network encoding),
+  for generated cylinders and real mugs, policy z ~ N(0, I);
+- **warm** rollouts: the same environments again with other z (what ES and the cost matrices do:
+  the observation is cached), with the time split into setup / camera+encoder / decoder /
+  physics and the physics into approach / close / lift / hold;
+- **reference episode** (same run, same grasps): 480 Hz, 100 solver iterations, the hold at
+  480 Hz too; the ratio is its CPU time over the default's;
+- camera render, network encoding and decoding alone; V-HACD build vs cache hit;
+- ``--fidelity N``: on N random grasps near the planner's (cylinders and mugs), how often the
+  default episode's outcome equals the reference's, the full Panda arm's (``robot="arm"``), and
+  the reference's own when the grasp moves by 0.1 mm (the contact physics' sensitivity).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
-import pybullet as pb
 
-from simulators.grasp import GraspTask, export_mugs, shapes
+from simulators.grasp import GraspTask, export_mugs, mugs, shapes
 from simulators.grasp.meshes import MeshLibrary
-from simulators.grasp.scene import EpisodeTiming, Grasp, GraspScene
+from simulators.grasp.network import LATENT_DIM
+from simulators.grasp.policy import observe
+from simulators.grasp.scene import EpisodeSettings, Grasp, GraspScene
 
-REFERENCE = EpisodeTiming(descend_speed=0.05, close=96, settle=96, lift=240, hold=240)
+REFERENCE = EpisodeSettings(time_step=1 / 480, solver_iterations=100, hold_time_step=None)
 
 
-def _z() -> np.ndarray:
-    z = np.zeros(10)
-    z[0], z[4] = 1.0, 1.0  # rim centre, fingertips 1 cm below the top: a good policy
-    return z
+class Clock:
+    def __enter__(self):
+        self.cpu, self.wall = time.process_time(), time.perf_counter()
+        return self
+
+    def __exit__(self, *exc):
+        self.cpu = time.process_time() - self.cpu
+        self.wall = time.perf_counter() - self.wall
 
 
 def bench_rollouts(n: int) -> dict:
     out = {}
+    rng = np.random.default_rng(0)
     for kind in ("cylinders", "mugs"):
         task = GraspTask()
         if kind == "cylinders":
             envs = [task.sample_generated(np.random.default_rng([1, i])) for i in range(n)]
         else:
             envs = [task.sample_real(np.random.default_rng([2, i])) for i in range(n)]
-        z = _z()
-        t0 = time.perf_counter()
-        costs = [task.rollout(z, e) for e in envs]
-        cold = time.perf_counter() - t0
-        cold_profile = dict(task.profile)
-        for key in ("setup", "camera", "policy", "physics", "n"):
-            task.profile[key] = 0.0 if key != "n" else 0
-        t0 = time.perf_counter()
-        for e in envs:
-            task.rollout(z + 0.01, e)
-        warm = time.perf_counter() - t0
-        warm_profile = dict(task.profile)
-        steps = np.mean([task.run_episode(z, e).outcome.steps for e in envs[:20]])
+        zs = rng.standard_normal((2, n, LATENT_DIM))
+        with Clock() as cold:
+            costs = [task.rollout(z, e) for z, e in zip(zs[0], envs, strict=True)]
+        task.profile = dict.fromkeys(task.profile, 0.0)
+        task._scene_().phase_seconds.clear()
+        with Clock() as warm:
+            costs += [task.rollout(z, e) for z, e in zip(zs[1], envs, strict=True)]
+        prof = {k: v / n for k, v in task.profile.items() if k != "n"}
+        phases = {k: v / n for k, v in task._scene_().phase_seconds.items()}
         task.close()
-        total = sum(cold_profile[k] for k in ("setup", "camera", "policy", "physics"))
         out[kind] = {
             "n": n,
-            "success_rate": 1.0 - float(np.mean(costs)),
-            "cold_rollouts_per_s": n / cold,
-            "warm_rollouts_per_s": n / warm,
-            "mean_steps": float(steps),
-            "cold_share": {
-                k: cold_profile[k] / total for k in ("setup", "camera", "policy", "physics")
-            },
-            "warm_share": {
-                k: warm_profile[k]
-                / sum(warm_profile[j] for j in ("setup", "camera", "policy", "physics"))
-                for k in ("setup", "camera", "policy", "physics")
-            },
+            "success": 1.0 - float(np.mean(costs)),
+            "cold_cpu_ms": 1e3 * cold.cpu / n,
+            "cold_wall_ms": 1e3 * cold.wall / n,
+            "warm_cpu_ms": 1e3 * warm.cpu / n,
+            "warm_wall_ms": 1e3 * warm.wall / n,
+            "warm_split_ms": {k: 1e3 * v for k, v in prof.items()},
+            "physics_phases_cpu_ms": {k: 1e3 * v for k, v in phases.items()},
         }
     return out
 
 
-def bench_reference_episode(n: int) -> dict:
-    """Default episode vs the slow reference episode, same grasps, same process."""
-    task = GraspTask()
-    envs = [task.sample_real(np.random.default_rng([3, i])) for i in range(n)]
-    scene_fast, scene_ref = GraspScene(), GraspScene(timing=REFERENCE)
-    times = {}
-    for label, scene in (("default", scene_fast), ("reference", scene_ref)):
-        t0, steps = time.perf_counter(), 0
-        for e in envs:
-            g = task.geometry(e["object"])
-            p = e["pose"]
-            scene.reset_arm()
-            scene.place_object(json.dumps(e["object"]), g, p["x"], p["y"], p["yaw"])
-            grasp = Grasp(p["x"], p["y"], g.top_height - 0.005, 0.0)
-            steps += scene.execute(grasp).steps
-        times[label] = {"s_per_episode": (time.perf_counter() - t0) / n, "steps": steps / n}
-    scene_fast.close()
-    scene_ref.close()
-    task.close()
-    times["speedup"] = times["reference"]["s_per_episode"] / times["default"]["s_per_episode"]
-    return times
-
-
-def bench_ik(n: int) -> dict:
-    """Inverse kinematics solve time (three per rollout, counted in "physics" above)."""
-    scene = GraspScene()
-    rng = np.random.default_rng(0)
-    t0 = time.perf_counter()
-    for _ in range(n):
-        scene.inverse_kinematics(
+def _grasps(n: int, seed: int):
+    """Random grasps near the planner's pinches of cylinders and mugs (±1.5 cm, ±20°)."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for k in range(n):
+        if k % 2 == 0:
+            dims = shapes.sample_cylinder_dims(rng, **shapes.GENERATOR_DEFAULTS)
+            g, key, r_in = shapes.hollow_cylinder(**dims), json.dumps(dims), dims["inner_radius"]
+        else:
+            i = int(rng.integers(500))
+            g, key = mugs.mug(i), f"mug{i}"
+            p = mugs.mug_params(i)
+            r_in = p.rim_radius - p.wall
+        x, y, yaw = (
             rng.uniform(0.45, 0.55),
             rng.uniform(-0.05, 0.05),
-            rng.uniform(0.02, 0.15),
-            rng.uniform(-1.5, 1.5),
+            rng.uniform(-math.pi, math.pi),
         )
-    scene.close()
-    return {"ms_per_solve": 1e3 * (time.perf_counter() - t0) / n}
+        phi = rng.uniform(-math.pi, math.pi)
+        rho = r_in + 0.03 + rng.uniform(-0.015, 0.015)
+        depth = rng.uniform(0.005, 0.035)
+        grasp = Grasp(
+            x + rho * math.cos(phi), y + rho * math.sin(phi), g.top_height - depth,
+            phi + rng.uniform(-0.35, 0.35),
+        )  # fmt: skip
+        rows.append((g, key, (x, y, yaw), grasp))
+    return rows
 
 
-def bench_camera(n: int) -> dict:
-    scene = GraspScene()
-    g = shapes.mug(0)
-    scene.place_object("mug0", g, 0.5, 0.0, 0.3)
-    t0 = time.perf_counter()
-    for _ in range(n):
-        scene.render_depth()
-    hidden = (time.perf_counter() - t0) / n
-    for link in range(-1, pb.getNumJoints(scene.arm, physicsClientId=scene.client)):
-        pb.changeVisualShape(scene.arm, link, rgbaColor=[1, 1, 1, 1], physicsClientId=scene.client)
-    t0 = time.perf_counter()
-    for _ in range(n):
-        scene.render_depth()
-    visible = (time.perf_counter() - t0) / n
-    scene.close()
+def _outcomes(scene: GraspScene, rows, shift: float = 0.0) -> tuple[np.ndarray, Clock]:
+    out = []
+    with Clock() as clock:
+        for g, key, (x, y, yaw), grasp in rows:
+            scene.place_object(key, g, x, y, yaw)
+            moved = Grasp(grasp.x + shift, grasp.y, grasp.height, grasp.yaw)
+            out.append(scene.execute(moved, g.top_height).success)
+    return np.array(out), clock
+
+
+def bench_reference_episode(n: int) -> dict:
+    rows = _grasps(n, seed=3)
+    result = {}
+    for label, settings in (("default", EpisodeSettings()), ("reference", REFERENCE)):
+        scene = GraspScene(settings=settings)
+        for g, key, *_ in rows:
+            scene._shape_ids(key, g)  # shapes built outside the timing
+        _, clock = _outcomes(scene, rows)
+        scene.close()
+        result[label] = {"cpu_ms": 1e3 * clock.cpu / n, "wall_ms": 1e3 * clock.wall / n}
+    result["ratio"] = result["reference"]["cpu_ms"] / result["default"]["cpu_ms"]
+    return result
+
+
+def bench_fidelity(n: int) -> dict:
+    rows = _grasps(n, seed=7)
+    runs = {}
+    for label, settings, robot, shift in (
+        ("default", EpisodeSettings(), "hand", 0.0),
+        ("reference", REFERENCE, "hand", 0.0),
+        ("reference moved 0.1 mm", REFERENCE, "hand", 1e-4),
+        ("arm", EpisodeSettings(), "arm", 0.0),
+    ):
+        scene = GraspScene(settings=settings, robot=robot)
+        runs[label], _ = _outcomes(scene, rows, shift)
+        scene.close()
+    ref = runs["reference"]
     return {
-        "ms_arm_hidden": 1e3 * hidden,
-        "ms_arm_visible": 1e3 * visible,
-        "ratio": visible / hidden,
+        "n": n,
+        "success": {k: float(v.mean()) for k, v in runs.items()},
+        "agreement_with_reference": {k: float((v == ref).mean()) for k, v in runs.items()},
+        "default_only_success": int((runs["default"] & ~ref).sum()),
+        "reference_only_success": int((ref & ~runs["default"]).sum()),
+    }
+
+
+def bench_components(n: int) -> dict:
+    task = GraspTask()
+    scene = task._scene_()
+    scene.place_object("mug0", mugs.mug(0), 0.5, 0.0, 0.3)
+    with Clock() as render:
+        for _ in range(n):
+            image = task.camera.normalise(scene.render_depth())
+    with Clock() as encode:
+        for _ in range(n):
+            obs = observe(image, task.camera, task.network)
+    zs = np.random.default_rng(0).standard_normal((n, LATENT_DIM))
+    with Clock() as decode:
+        for z in zs:
+            task.network.decode(obs.encoding, z[None])
+    task.close()
+    return {
+        "render_ms": 1e3 * render.cpu / n,
+        "encode_ms": 1e3 * encode.cpu / n,
+        "decode_us": 1e6 * decode.cpu / n,
     }
 
 
@@ -152,70 +187,22 @@ def bench_vhacd() -> dict:
         t0 = time.perf_counter()
         g = lib.geometry(spec["file"], spec["sha256"])
         build = time.perf_counter() - t0
-        hit_first = lib.last_cache_hit
         t0 = time.perf_counter()
         lib.geometry(spec["file"], spec["sha256"])
         hit = time.perf_counter() - t0
-        return {
-            "build_s": build,
-            "cache_hit_s": hit,
-            "hulls": len(g.convex_parts),
-            "cache_hit_flags": [hit_first, lib.last_cache_hit],
-        }
-
-
-def bench_fidelity(n: int, seed: int = 7) -> dict:
-    """Agreement of the default episode with the slow reference on random, realistic grasps."""
-    rng = np.random.default_rng(seed)
-    fast, ref = GraspScene(), GraspScene(timing=REFERENCE)
-    rows = []
-    for k in range(n):
-        if k % 2 == 0:
-            dims = shapes.sample_cylinder_dims(
-                rng, max_inner_radius=0.0175, min_inner_radius=0.01, min_wall=0.003
-            )
-            g, key = shapes.hollow_cylinder(**dims), json.dumps(dims)
-        else:
-            i = int(rng.integers(500))
-            g, key = shapes.mug(i), f"mug{i}"
-        x, y, yaw = rng.uniform(0.45, 0.55), rng.uniform(-0.05, 0.05), rng.uniform(-np.pi, np.pi)
-        r, a = 0.008 * np.sqrt(rng.random()), rng.uniform(0, 2 * np.pi)
-        grasp = Grasp(
-            x + r * np.cos(a),
-            y + r * np.sin(a),
-            rng.uniform(0.3, 0.85) * g.top_height,
-            rng.uniform(-np.pi / 2, np.pi / 2),
-        )
-        moved = Grasp(grasp.x + 1e-4, grasp.y, grasp.height, grasp.yaw)
-        res = []
-        for scene, gr in ((ref, grasp), (ref, moved), (fast, grasp)):
-            scene.reset_arm()
-            scene.place_object(key, g, x, y, yaw)
-            res.append(scene.execute(gr).success)
-        rows.append(res)
-    fast.close()
-    ref.close()
-    r = np.array(rows)
-    return {
-        "n": n,
-        "reference_success": float(r[:, 0].mean()),
-        "default_success": float(r[:, 2].mean()),
-        "default_agrees_with_reference": float((r[:, 2] == r[:, 0]).mean()),
-        "reference_agrees_with_itself_moved_0.1mm": float((r[:, 1] == r[:, 0]).mean()),
-    }
+        return {"build_s": build, "cache_hit_s": hit, "hulls": len(g.convex_parts)}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n", type=int, default=60, help="environments per rollout benchmark")
-    ap.add_argument("--fidelity", type=int, default=0, help="random grasps for the step check")
+    ap.add_argument("--n", type=int, default=40, help="environments per rollout benchmark")
+    ap.add_argument("--fidelity", type=int, default=0, help="random grasps for the agreement")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     result = {
         "rollouts": bench_rollouts(args.n),
-        "episode_vs_reference": bench_reference_episode(20),
-        "camera": bench_camera(30),
-        "ik": bench_ik(100),
+        "episode_vs_reference": bench_reference_episode(max(4, args.n // 4)),
+        "components": bench_components(20),
         "vhacd": bench_vhacd(),
     }
     if args.fidelity:
@@ -223,37 +210,38 @@ def main() -> None:
     if args.json:
         print(json.dumps(result, indent=2))
         return
+    print(f"{'rollouts':10s} {'success':>8s} {'cold CPU ms':>12s} {'warm CPU ms':>12s} "
+          f"{'warm wall ms':>13s} {'rollouts/s/core (warm CPU)':>27s}")  # fmt: skip
     for kind, r in result["rollouts"].items():
-        share = ", ".join(f"{k} {100 * v:.0f}%" for k, v in r["cold_share"].items())
-        wshare = ", ".join(f"{k} {100 * v:.0f}%" for k, v in r["warm_share"].items())
         print(
-            f"{kind:9s}: cold {r['cold_rollouts_per_s']:.1f}/s ({share}); "
-            f"warm {r['warm_rollouts_per_s']:.1f}/s ({wshare}); "
-            f"{r['mean_steps']:.0f} steps; success {100 * r['success_rate']:.0f}%"
+            f"{kind:10s} {100 * r['success']:7.0f}% {r['cold_cpu_ms']:12.1f} "
+            f"{r['warm_cpu_ms']:12.1f} {r['warm_wall_ms']:13.1f} {1e3 / r['warm_cpu_ms']:27.1f}"
         )
+        split = ", ".join(f"{k} {v:.1f}" for k, v in r["warm_split_ms"].items())
+        phases = ", ".join(f"{k} {v:.1f}" for k, v in r["physics_phases_cpu_ms"].items())
+        print(f"{'':10s} warm wall ms: {split}; physics CPU ms: {phases}")
     e = result["episode_vs_reference"]
     print(
-        f"episode  : default {1e3 * e['default']['s_per_episode']:.1f} ms / "
-        f"{e['default']['steps']:.0f} steps vs reference {1e3 * e['reference']['s_per_episode']:.1f}"
-        f" ms / {e['reference']['steps']:.0f} steps: {e['speedup']:.1f}x"
+        f"episode   : default {e['default']['cpu_ms']:.1f} ms CPU vs reference (480 Hz, 100 "
+        f"iterations) {e['reference']['cpu_ms']:.1f} ms CPU: ratio {e['ratio']:.1f}x"
     )
-    c = result["camera"]
+    c = result["components"]
     print(
-        f"camera   : {c['ms_arm_hidden']:.1f} ms (arm hidden) vs {c['ms_arm_visible']:.1f} ms "
-        f"(arm visible): {c['ratio']:.1f}x"
+        f"components: render {c['render_ms']:.2f} ms, network encode {c['encode_ms']:.2f} ms, "
+        f"decode {c['decode_us']:.0f} us (CPU)"
     )
-    print(f"ik       : {result['ik']['ms_per_solve']:.2f} ms per solve (3 per rollout)")
     v = result["vhacd"]
     print(
-        f"vhacd    : build {v['build_s']:.2f} s ({v['hulls']} hulls), cache hit "
-        f"{1e3 * v['cache_hit_s']:.1f} ms, hit flags {v['cache_hit_flags']}"
+        f"vhacd     : build {v['build_s']:.2f} s ({v['hulls']} hulls), cache hit {1e3 * v['cache_hit_s']:.1f} ms"
     )
     if "fidelity" in result:
         f = result["fidelity"]
+        agree = ", ".join(f"{k} {100 * a:.1f}%" for k, a in f["agreement_with_reference"].items())
+        success = ", ".join(f"{k} {100 * a:.1f}%" for k, a in f["success"].items())
+        print(f"fidelity  : n={f['n']}: agreement with the reference: {agree}")
         print(
-            f"fidelity : n={f['n']}: default agrees with reference {100 * f['default_agrees_with_reference']:.1f}%"
-            f" (reference vs itself moved 0.1 mm: {100 * f['reference_agrees_with_itself_moved_0.1mm']:.1f}%);"
-            f" success default {100 * f['default_success']:.1f}% vs reference {100 * f['reference_success']:.1f}%"
+            f"{'':10s} success: {success}; default-only successes {f['default_only_success']}, "
+            f"reference-only {f['reference_only_success']}"
         )
 
 

@@ -1,4 +1,5 @@
-"""Grasp geometry: generator cylinders, procedural mugs, OBJ export and the user-mesh loader."""
+"""Grasp geometry: generator cylinders, procedural mugs, OBJ export and the user-mesh loader
+(with its validation: every bad file is one InvalidInputError, in bounded time, leaving nothing)."""
 
 from __future__ import annotations
 
@@ -9,39 +10,39 @@ import pytest
 import trimesh
 
 from pac_certify.errors import InvalidInputError
-from simulators.grasp import export_mugs, shapes
-from simulators.grasp.meshes import MeshLibrary, file_sha256, load_mesh
+from simulators.grasp import export_mugs, mugs, shapes
+from simulators.grasp.meshes import MeshLibrary, convex_decomposition, file_sha256, load_mesh
 
-MUGS = [shapes.mug(i) for i in range(24)]
+MUGS = [mugs.mug(i) for i in range(24)]
 
 
 def test_cylinder_dims_follow_the_paper_size_rules():
     rng = np.random.default_rng(0)
-    r_max = 0.0175
-    dims = [
-        shapes.sample_cylinder_dims(
-            rng, max_inner_radius=r_max, min_inner_radius=0.01, min_wall=0.003
-        )
-        for _ in range(400)
-    ]
+    r_max = shapes.GENERATOR_DEFAULTS["max_inner_radius"]
+    r_min = shapes.GENERATOR_DEFAULTS["min_inner_radius"]
+    wall = shapes.GENERATOR_DEFAULTS["min_wall"]
+    dims = [shapes.sample_cylinder_dims(rng, **shapes.GENERATOR_DEFAULTS) for _ in range(400)]
     inner = np.array([d["inner_radius"] for d in dims])
     outer = np.array([d["outer_radius"] for d in dims])
     height = np.array([d["height"] for d in dims])
-    assert inner.min() >= 0.01
+    # uniform on the paper's ranges: max outer = 2 max inner; height in [2 max inner, 2 max outer]
+    assert inner.min() >= r_min
     assert inner.max() <= r_max
-    assert (outer >= inner + 0.003).all()
+    assert (outer >= inner + wall).all()
     assert outer.max() <= 2 * r_max
     assert height.min() >= 2 * r_max
     assert height.max() <= 2 * (2 * r_max)
-    # the widest cylinder fits the 8 cm gripper
-    assert 2 * outer.max() < shapes.GRIPPER_OPENING
+    assert np.ptp(height) > 0.9 * 2 * r_max  # the whole range is used
+    assert outer.max() > 0.95 * 2 * r_max
+    # the outer radii span the real mugs' rim radii (2.5-5 cm)
+    assert outer.min() < 0.025 < 0.045 < outer.max()
 
 
-def test_cylinder_generator_rejects_sizes_the_gripper_cannot_hold():
+def test_cylinder_generator_rejects_sizes_outside_the_view():
     rng = np.random.default_rng(0)
     with pytest.raises(InvalidInputError, match="max_inner_radius"):
         shapes.sample_cylinder_dims(
-            rng, max_inner_radius=0.03, min_inner_radius=0.01, min_wall=0.003
+            rng, max_inner_radius=0.04, min_inner_radius=0.01, min_wall=0.003
         )
     with pytest.raises(InvalidInputError, match="min_inner_radius"):
         shapes.sample_cylinder_dims(
@@ -75,14 +76,26 @@ def test_mug_meshes_are_watertight_and_stand_on_the_table(g):
     assert all(p.is_watertight for p in parts)
 
 
-def test_mugs_are_deterministic_and_varied():
-    again = shapes.mug(7)
+def test_mugs_are_deterministic_and_as_varied_as_the_issue_asks():
+    again = mugs.mug(7)
     assert np.array_equal(again.vertices, MUGS[7].vertices)
     assert np.array_equal(again.faces, MUGS[7].faces)
-    profiles = {g.info["profile"] for g in MUGS}
-    assert profiles == {"straight", "tapered", "bulged"}
-    heights = [g.top_height for g in MUGS]
-    assert max(heights) - min(heights) > 0.02
+    params = [mugs.mug_params(i) for i in range(500)]  # the shipped set's size
+    assert {p.profile for p in params} == set(mugs.PROFILES)
+    assert {p.handle for p in params} == set(mugs.HANDLE_KINDS)
+    heights = np.array([p.height for p in params])
+    rims = np.array([p.rim_radius for p in params])
+    walls = np.array([p.wall for p in params])
+    assert heights.min() >= 0.06 and heights.max() <= 0.13
+    assert heights.min() < 0.065 and heights.max() > 0.125
+    assert rims.min() >= 0.025 and rims.max() <= 0.05
+    assert rims.min() < 0.027 and rims.max() > 0.048
+    assert walls.max() / walls.min() > 2.5
+    reaches = np.array([p.handle_reach for p in params])
+    assert reaches.max() / reaches.min() > 2.5  # large and small handles
+    masses = [g.mass for g in MUGS]
+    assert max(masses) / min(masses) > 2.0
+    assert max(masses) <= 0.6
 
 
 def _radius_profile(mesh: trimesh.Trimesh, n: int = 9) -> np.ndarray:
@@ -118,7 +131,7 @@ def test_mugs_differ_from_the_generator_cylinders():
         assert _footprint_fill(mesh) > 0.95, g.name
     curved = [g for g in MUGS if g.info["profile"] != "straight"]
     spreads = [np.ptp(_radius_profile(g.trimesh())) for g in curved]
-    assert min(spreads) > 0.001  # tapered/bulged walls change radius by > 1 mm with height
+    assert min(spreads) > 0.001  # curved walls change radius by > 1 mm with height
     cylinder = shapes.hollow_cylinder(0.015, 0.03, 0.06).trimesh()
     radii = np.hypot(cylinder.vertices[:, 0], cylinder.vertices[:, 1])
     assert np.allclose(np.sort(np.unique(radii.round(12))), [0.015, 0.03])  # straight walls
@@ -126,13 +139,24 @@ def test_mugs_differ_from_the_generator_cylinders():
     assert _footprint_fill(cylinder) == pytest.approx(0.75, abs=1e-9)
 
 
-def test_convex_parts_cover_the_mug_outside():
-    g = MUGS[3]
+@pytest.mark.parametrize("g", MUGS[:8], ids=lambda g: g.name)
+def test_convex_parts_cover_the_mug_and_keep_its_inside_free(g):
     hull_points = np.vstack(g.convex_parts)
     lo, hi = g.vertices.min(axis=0), g.vertices.max(axis=0)
     assert np.allclose(hull_points.min(axis=0), lo, atol=2e-3)
     assert np.allclose(hull_points.max(axis=0), hi, atol=2e-3)
-    assert len(g.convex_parts) == shapes.MUG_SECTORS + 1 + shapes.HANDLE_SEGMENTS
+    # points on the mug's axis above the bottom (where an inner finger goes) are in no part
+    p = mugs.mug_params(g.info["index"])
+    inner = p.outer_radius(np.linspace(p.bottom, p.height, 20)) - p.wall
+    from scipy.spatial import Delaunay
+
+    for part in g.convex_parts:
+        tri = Delaunay(part)
+        for z, r in zip(np.linspace(p.bottom + 0.002, p.height - 0.002, 20), inner, strict=True):
+            # 2.5 mm inside the inner wall, at the angle of the part's middle
+            a = math.atan2(part[:, 1].mean(), part[:, 0].mean())
+            probe = [(r - 0.0025) * math.cos(a), (r - 0.0025) * math.sin(a), z]
+            assert tri.find_simplex(probe) < 0, (g.name, z)
 
 
 def test_export_and_load_round_trip(tmp_path):
@@ -140,7 +164,7 @@ def test_export_and_load_round_trip(tmp_path):
     assert [p.name for p in paths] == ["mug-0000.obj", "mug-0001.obj", "mug-0002.obj"]
     for i, path in enumerate(paths):
         loaded = load_mesh(path)
-        original = shapes.mug(i).vertices
+        original = mugs.mug(i).vertices
         # the loader centres the bounding box in x, y and stands the mesh on z = 0
         lo, hi = original.min(axis=0), original.max(axis=0)
         shift = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
@@ -205,24 +229,118 @@ def test_mesh_loader_catches_wrong_units_and_scale(tmp_path):
     with pytest.raises(InvalidInputError, match=r"units=.*is the file in m"):
         load_mesh(path, units="mm")
     # the same mug written in millimetres and read as metres is 100 m across: refused
-    mesh = shapes.mug(0).trimesh()
+    mesh = mugs.mug(0).trimesh()
     mm = tmp_path / "mug_mm.stl"
     mesh.apply_scale(1000.0)
     mesh.export(str(mm))
     with pytest.raises(InvalidInputError, match=r"is the file in mm"):
         load_mesh(mm)
     assert load_mesh(mm, units="mm").extents.max() == pytest.approx(
-        shapes.mug(0).trimesh().extents.max(), rel=1e-6
+        mugs.mug(0).trimesh().extents.max(), rel=1e-6
     )
     with pytest.raises(InvalidInputError, match="scale"):
         load_mesh(path, scale=-1.0)
     with pytest.raises(InvalidInputError, match="units"):
         load_mesh(path, units="inch")
     # ShapeNet meshes are y-up: the loader turns them z-up
-    y_up = shapes.mug(0).trimesh()
+    y_up = mugs.mug(0).trimesh()
     y_up.vertices = np.stack([y_up.vertices[:, 0], y_up.vertices[:, 2], -y_up.vertices[:, 1]], 1)
     y_path = tmp_path / "y_up.obj"
     y_up.export(str(y_path))
     assert load_mesh(y_path, up_axis="y").extents[2] == pytest.approx(
-        shapes.mug(0).top_height, rel=1e-6
+        mugs.mug(0).top_height, rel=1e-6
     )
+
+
+# --------------------------------------------------------------------------- bad meshes (#13)
+
+
+def _bad_meshes(folder):
+    """Every kind of bad user mesh of issue 13's table, as files in ``folder``."""
+    folder.mkdir()
+    (folder / "flat.obj").write_text(
+        "v 0 0 0\nv 0.05 0 0\nv 0 0.05 0\nv 0.05 0.05 0\nf 1 2 3\nf 2 4 3\n"
+    )
+    (folder / "nan.obj").write_text(
+        "v nan 0 0\nv 0.05 0 0\nv 0 0.05 0\nv 0 0 0.05\nf 1 2 3\nf 1 2 4\n"
+    )
+    rng = np.random.default_rng(0)
+    (folder / "junk.obj").write_bytes(rng.integers(0, 256, 4096, dtype=np.uint8).tobytes())
+    (folder / "huge_claim.stl").write_bytes(b"\0" * 80 + (4_000_000_000).to_bytes(4, "little"))
+    lines = [f"v {x:.5f} {y:.5f} {z:.5f}" for x, y, z in rng.random((500_000, 3)) * 0.05]
+    (folder / "big.obj").write_text("\n".join(lines) + "\nf 1 2 3\n")
+    return {
+        "flat.obj": "flat or degenerate",
+        "nan.obj": "non-finite vertex",
+        "junk.obj": "not a text mesh file",
+        "huge_claim.stl": "claims 4000000000 triangles",
+        "big.obj": "500000 vertices, more than the cap",
+    }
+
+
+def test_each_bad_mesh_is_refused_with_one_line(tmp_path):
+    import time
+
+    expected = _bad_meshes(tmp_path / "bad")
+    for name, reason in expected.items():
+        t0 = time.perf_counter()
+        with pytest.raises(InvalidInputError) as info:
+            load_mesh(tmp_path / "bad" / name)
+        assert reason in str(info.value), (name, str(info.value))
+        assert name in str(info.value)
+        assert "\n" not in str(info.value)
+        assert time.perf_counter() - t0 < 30, name
+    # the vertex cap has an override
+    mesh = tmp_path / "ok.obj"
+    export_mugs(tmp_path / "one", 1)
+    mesh.write_bytes((tmp_path / "one" / "mug-0000.obj").read_bytes())
+    with pytest.raises(InvalidInputError, match="max_vertices"):
+        load_mesh(mesh, max_vertices=100)
+    assert len(load_mesh(mesh, max_vertices=100_000).vertices) > 100
+
+
+def test_a_folder_with_a_bad_mesh_is_refused_when_the_task_is_made(tmp_path, run_cli):
+    """The CLI prints one line and exits 2 before creating the run folder."""
+    export_mugs(tmp_path / "mine", 2)
+    (tmp_path / "mine" / "flat.obj").write_text("v 0 0 0\nv 0.05 0 0\nv 0 0.05 0\nf 1 2 3\n")
+    out = tmp_path / "run"
+    args = ["run", "--task", "grasp", "--preset", "smoke", "--out", str(out)]
+    args += [
+        "--set",
+        "task_params.real=meshes",
+        "--set",
+        f"task_params.mesh_folder={tmp_path / 'mine'}",
+    ]
+    proc = run_cli(*args, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert "flat.obj" in proc.stderr and "flat or degenerate" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_vhacd_runs_under_a_time_limit_and_leaves_nothing(tmp_path):
+    export_mugs(tmp_path / "m", 1)
+    mesh = load_mesh(tmp_path / "m" / "mug-0000.obj")
+    with pytest.raises(InvalidInputError, match="did not finish within"):
+        convex_decomposition(mesh, "abc", tmp_path / "cache", timeout=0.01)
+    folder = tmp_path / "cache" / "grasp" / "vhacd"
+    assert list(folder.iterdir()) == []  # no temporary folder, no half-written result
+    hulls, hit = convex_decomposition(mesh, "abc", tmp_path / "cache")  # the corrected call
+    assert not hit and len(hulls) >= 2
+
+
+def test_export_mugs_is_capped_and_never_overwrites(tmp_path):
+    from simulators.grasp.export import MAX_EXPORT
+
+    with pytest.raises(InvalidInputError, match="at most"):
+        export_mugs(tmp_path / "x", MAX_EXPORT + 1)
+    assert not (tmp_path / "x").exists()
+    paths = export_mugs(tmp_path / "x", 2)
+    before = paths[0].read_bytes()
+    paths[0].write_text("# mine\n")
+    with pytest.raises(InvalidInputError, match="already holds 1 of the files"):
+        export_mugs(tmp_path / "x", 3)
+    assert paths[0].read_text() == "# mine\n"  # untouched
+    assert not (tmp_path / "x" / "mug-0002.obj").exists()  # nothing written at all
+    export_mugs(tmp_path / "x", 3, overwrite=True)
+    assert paths[0].read_bytes() == before

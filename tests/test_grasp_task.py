@@ -1,4 +1,4 @@
-"""The grasp task in PyBullet: scripted grasps, the camera, determinism, the Task contract, ES."""
+"""The grasp task in PyBullet: the honest episode, the camera, the network, determinism, ES."""
 
 from __future__ import annotations
 
@@ -13,10 +13,11 @@ from conftest import REPO
 
 import simulators
 from pac_certify.errors import InvalidInputError
-from simulators.grasp import GraspTask, export_mugs, shapes
-from simulators.grasp.policy import LATENT_DIM, decode_grasp, extract_features
-from simulators.grasp.scene import Grasp, GraspScene
-from simulators.grasp.shapes import FINGER_TIP_BELOW_TARGET
+from simulators.grasp import GraspTask, export_mugs, mugs, shapes
+from simulators.grasp.network import LATENT_DIM, WEIGHTS_FILE, GraspNetwork
+from simulators.grasp.planner import planner_grasps
+from simulators.grasp.policy import observe
+from simulators.grasp.scene import EpisodeSettings, Grasp, GraspScene
 
 
 @pytest.fixture(scope="module")
@@ -33,99 +34,114 @@ def task():
     t.close()
 
 
-TYPICAL = shapes.hollow_cylinder(0.015, 0.03, 0.065)  # a 6 cm wide, 6.5 cm tall tube
+TYPICAL = shapes.hollow_cylinder(0.02, 0.03, 0.07)  # a 6 cm wide, 7 cm tall tube
 
 
-def _scripted(scene, dx: float, dy: float, depth: float = 0.015, yaw: float = 0.3):
-    """Top-down grasp of TYPICAL at (0.5, 0): fingertips ``depth`` below the top."""
-    scene.reset_arm()
-    scene.place_object("typical", TYPICAL, 0.5, 0.0, 0.2)
-    height = TYPICAL.top_height - depth + FINGER_TIP_BELOW_TARGET
-    return scene.execute(Grasp(0.5 + dx, dy, height, yaw))
+def _pinch(scene, geometry=TYPICAL, *, dx=0.0, depth=0.02, phi=0.4, key="typical"):
+    """The planner's rim pinch of a tube standing at (0.5, 0): inner pad 8 mm inside the wall."""
+    scene.place_object(key, geometry, 0.5, 0.0, 0.3)
+    rho = geometry.info["inner_radius"] - 0.008 + 0.04 + dx
+    grasp = Grasp(0.5 + rho * math.cos(phi), rho * math.sin(phi), geometry.top_height - depth, phi)
+    return scene.execute(grasp, geometry.top_height)
 
 
-def test_scripted_grasp_lifts_a_typical_cylinder(scene):
-    for yaw in (0.0, 0.8, -1.2):
-        outcome = _scripted(scene, 0.0, 0.0, yaw=yaw)
-        assert outcome.success
-        # lifted by ~10 cm (the object's lowest point follows the hand)
-        assert 0.07 < outcome.object_bottom < 0.12
-        assert outcome.touching
+def test_a_rim_pinch_lifts_and_holds_the_tube_10_cm(scene):
+    s = scene.settings
+    assert s.lift_height == 0.10 and s.hold_time >= 2.0 and s.success_height == 0.08
+    for phi in (0.0, 1.1, -2.5):
+        outcome = _pinch(scene, phi=phi)
+        assert outcome.success, outcome
+        assert outcome.held and not outcome.on_table
+        assert 0.09 < outcome.object_bottom < 0.11  # it followed the hand up by ~10 cm
+        # the whole episode was simulated: descent, close, a 0.5 s lift and the 2 s hold
+        hold = round(s.hold_time / s.hold_time_step)
+        assert outcome.steps > round(s.lift_time / s.time_step) + hold
 
 
-@pytest.mark.parametrize(("dx", "dy"), [(0.1, 0.0), (0.0, -0.1), (-0.0707, 0.0707)])
-def test_scripted_grasp_aimed_10_cm_off_fails(scene, dx, dy):
-    outcome = _scripted(scene, dx, dy)
+def test_a_grasp_beside_or_above_the_object_fails(scene):
+    assert not _pinch(scene, dx=0.1).success  # 10 cm off: closes on nothing
+    outcome = _pinch(scene, depth=-0.01)  # fingertips 1 cm above the rim
     assert not outcome.success
-    assert outcome.object_bottom < 0.01  # the object never left the table
-    assert not outcome.touching
+    assert outcome.object_bottom < 0.01
 
 
-def test_grasp_above_the_object_fails(scene):
-    assert not _scripted(scene, 0.0, 0.0, depth=-0.01).success  # fingertips 1 cm above the top
+def test_a_slipping_object_fails(scene):
+    """The same pinch with a nearly frictionless surface: the tube slides out during the lift
+    or the hold and ends on the table, or too low."""
+    from dataclasses import replace
+
+    slippery = replace(TYPICAL, friction=0.02)
+    outcome = _pinch(scene, slippery, key="slippery")
+    assert not outcome.success
+    assert outcome.object_bottom < 0.08
+    # a heavy tube (3 kg) with the normal surface slips too: friction cannot carry it
+    heavy = replace(TYPICAL, mass=3.0)
+    assert not _pinch(scene, heavy, key="heavy").success
 
 
-def test_depth_image_locates_the_object(scene):
-    """Back-projected rim centre and top height match the object's true pose (sub-pixel)."""
+def test_the_gripper_starts_in_free_space_and_descends(scene):
+    """Nothing is teleported into contact: the open hand starts above every object the task
+    accepts and the guarded descent stops on a rim it lands on."""
+    s = scene.settings
+    tallest = mugs.mug(int(np.argmax([mugs.mug_params(i).height for i in range(50)])))
+    assert tallest.top_height < s.start_height - 0.03
+    scene.place_object("tall", tallest, 0.5, 0.0, 0.0)
+    # a grasp centred on the rim: both fingers land on it; the descent stops, then it fails
+    p = mugs.mug_params(tallest.info["index"])
+    r = p.rim_radius - p.wall / 2
+    outcome = scene.execute(Grasp(0.5, r, 0.02, 0.0), tallest.top_height)
+    assert outcome.guarded_stop
+    assert outcome.grasp_height > tallest.top_height - 0.01
+
+
+def test_depth_image_sees_the_object_and_not_the_gripper(scene):
     cam = scene.camera
     assert cam.crop_fraction == pytest.approx(0.256 / 1.4)  # crop of the 90° image from 0.7 m
-    rng = np.random.default_rng(3)
-    for _ in range(4):
-        x, y = rng.uniform(0.45, 0.55), rng.uniform(-0.05, 0.05)
-        scene.place_object("typical", TYPICAL, x, y, 0.0)
-        image = cam.normalise(scene.render_depth())
-        assert image.shape == (128, 128)
-        assert image.min() >= 0.0
-        assert image.max() <= 1.0
-        f = extract_features(image, cam)
-        assert f.found
-        assert math.dist(f.rim_center, (x, y)) < 5e-4  # pixels are 2 mm on the table
-        assert f.top_height == pytest.approx(TYPICAL.top_height, abs=2e-3)
-        # the silhouette centroid is pushed away from the optical axis by perspective
-        assert math.dist(f.silhouette_center, (x, y)) > math.dist(f.rim_center, (x, y))
+    scene.place_object("typical", TYPICAL, 0.5, 0.0, 0.0)
+    scene.robot.start(0.5, 0.0, 0.1, 0.0)  # the hand right in the view: invisible
+    image = cam.normalise(scene.render_depth())
+    assert image.shape == (128, 128)
+    heights = cam.height - cam.denormalise(image)
+    assert heights.max() == pytest.approx(TYPICAL.top_height, abs=2e-3)
     scene.remove_object()
-    empty = extract_features(cam.normalise(scene.render_depth()), cam)
-    assert not empty.found
+    heights = cam.height - cam.denormalise(cam.normalise(scene.render_depth()))
+    assert np.abs(heights).max() < 1e-3  # only the table
 
 
-def test_mug_handle_is_seen(scene):
-    """The handle offset points to the handle; closing across it avoids the handle."""
-    g = shapes.mug(5)
-    yaw = 1.0
-    scene.place_object("mug5", g, 0.5, 0.0, yaw)
-    f = extract_features(scene.camera.normalise(scene.render_depth()), scene.camera)
-    angle = math.atan2(f.handle_offset[1], f.handle_offset[0])
-    assert abs((angle - yaw + math.pi) % (2 * math.pi) - math.pi) < 0.15
-    z = np.zeros(LATENT_DIM)
-    z[7] = 1.0  # yaw base: across the handle offset
-    cmd = decode_grasp(f, z)
-    assert abs(math.cos(cmd.yaw - yaw)) < 0.15  # closing direction ⟂ handle
+def test_the_network_is_the_shipped_file_and_its_hash_is_the_task_fingerprint(task):
+    import hashlib
+
+    net = GraspNetwork.load()
+    assert net.sha256 == hashlib.sha256(WEIGHTS_FILE.read_bytes()).hexdigest()
+    assert task.fingerprint() == {"grasp_network_sha256": net.sha256}
+    assert WEIGHTS_FILE.stat().st_size < 200_000  # a small data file
+    # never unpickled: a file with an object array is refused
+    with pytest.raises(InvalidInputError, match="not an npz|not a"):
+        GraspNetwork.from_bytes(b"PK\x03\x04junk")
 
 
-def test_costs_are_binary_and_z_matters(task):
-    envs = [task.sample_generated(np.random.default_rng([5, i])) for i in range(6)]
-    envs += [task.sample_real(np.random.default_rng([6, i])) for i in range(6)]
-    good = np.zeros(LATENT_DIM)
-    good[0], good[4] = 1.0, 1.0  # rim centre, fingertips 1 cm below the top
-    bad = np.zeros(LATENT_DIM)
-    bad[4] = -2.0  # fingertips 2 cm above the top
-    for z in (task.initial_params(), good, bad):
-        costs = [task.rollout(z, env) for env in envs]
-        assert set(costs) <= {0.0, 1.0}
-    assert sum(task.rollout(good, e) for e in envs) <= 1
-    assert sum(task.rollout(bad, e) for e in envs) == len(envs)
+def test_the_policy_depends_on_the_image_and_on_z(task):
+    envs = [task.sample_generated(np.random.default_rng([5, i])) for i in range(2)]
+    scene = task._scene_()
+    grasps = []
+    for env in envs:
+        scene.place_object(json.dumps(env["object"]), task.geometry(env["object"]), 0.5, 0.0, 0.0)
+        obs = observe(task.camera.normalise(scene.render_depth()), task.camera, task.network)
+        out = task.network.decode(obs.encoding, np.eye(LATENT_DIM)[:3])
+        grasps.append(out)
+        assert obs.top == pytest.approx(env["object"]["height"], abs=2e-3)
+    assert not np.allclose(grasps[0], grasps[1])  # another object, other grasps
+    assert not np.allclose(grasps[0][0], grasps[0][1])  # another z, another grasp
 
 
 def test_check_task_passes_via_the_registry():
     t = simulators.make("grasp")
     try:
-        report = simulators.check_task(t)
+        report = simulators.check_task(t, n_envs=2)
     finally:
         t.close()
     assert report.name == "grasp"
     assert report.policy_dim == LATENT_DIM
-    info = simulators.task_info("grasp")
-    assert info.extra == "sim"
 
 
 _PROBE = """
@@ -137,17 +153,16 @@ task = GraspTask()
 out = []
 for z, env in cases:
     rec = task.run_episode(np.array(z), env)
-    out.append([rec.cost, rec.outcome.object_bottom, rec.outcome.slip_speed])
+    out.append([rec.cost, rec.outcome.object_bottom, rec.outcome.steps])
 print(json.dumps(out))
 """
 
 
 def test_rollouts_are_deterministic_across_history_and_processes(task):
     rng = np.random.default_rng(11)
-    envs = [task.sample_generated(np.random.default_rng([7, i])) for i in range(3)]
-    envs += [task.sample_real(np.random.default_rng([8, i])) for i in range(3)]
-    cases = [(list(0.5 * rng.standard_normal(LATENT_DIM)), env) for env in envs]
-    # in this process, after other rollouts, in reverse order
+    envs = [task.sample_generated(np.random.default_rng([7, i])) for i in range(2)]
+    envs += [task.sample_real(np.random.default_rng([8, i])) for i in range(2)]
+    cases = [(list(rng.standard_normal(LATENT_DIM)), env) for env in envs]
     here = {}
     for z, env in reversed(cases):
         task.rollout(np.ones(LATENT_DIM) * 0.3, envs[0])  # unrelated history in between
@@ -155,7 +170,7 @@ def test_rollouts_are_deterministic_across_history_and_processes(task):
         here[json.dumps(env, sort_keys=True)] = [
             rec.cost,
             rec.outcome.object_bottom,
-            rec.outcome.slip_speed,
+            rec.outcome.steps,
         ]
     proc = subprocess.run(
         [sys.executable, "-c", _PROBE, json.dumps(cases)],
@@ -163,12 +178,33 @@ def test_rollouts_are_deterministic_across_history_and_processes(task):
         text=True,
         cwd=REPO,
         env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"},
-        timeout=120,
+        timeout=300,
     )
     assert proc.returncode == 0, proc.stderr
     fresh = json.loads(proc.stdout.strip().splitlines()[-1])
     for (_, env), values in zip(cases, fresh, strict=True):
         assert here[json.dumps(env, sort_keys=True)] == values  # bit for bit (floats via JSON)
+
+
+def test_evaluate_on_worker_processes_equals_serial(task):
+    """Determinism across workers: the pipeline's process pool gives the serial costs."""
+    from pac_certify.executors import RegisteredTask, make_executor
+
+    envs = [task.sample_real(np.random.default_rng([9, i])) for i in range(4)]
+    zs = np.random.default_rng(3).standard_normal((2, LATENT_DIM))
+    serial = task.evaluate(zs, envs)
+    factory = RegisteredTask.of("grasp", {})
+    with make_executor("process", workers=2) as executor:
+        parts = dict(executor.map(_evaluate_one, [(factory, zs, [e]) for e in envs]))
+    pooled = np.stack([parts[j][:, 0] for j in range(len(envs))], axis=1)
+    assert np.array_equal(pooled, serial)
+
+
+def _evaluate_one(args):
+    from pac_certify.executors import cached_task
+
+    factory, zs, envs = args
+    return cached_task(factory).evaluate(zs, envs)
 
 
 def test_user_meshes_as_the_real_set(tmp_path):
@@ -177,9 +213,7 @@ def test_user_meshes_as_the_real_set(tmp_path):
     try:
         env = t.sample_real(np.random.default_rng(0))
         assert env["object"]["kind"] == "mesh"
-        json.dumps(env)
         z = np.zeros(LATENT_DIM)
-        z[0], z[4] = 1.0, 1.0
         assert t.rollout(z, env) in (0.0, 1.0)
         assert t.rollout(z, env) == t.rollout(z, json.loads(json.dumps(env)))
     finally:
@@ -198,121 +232,40 @@ def test_bad_specs_and_params_are_rejected(task):
         task.rollout(np.zeros(LATENT_DIM), {**env, "object": {"kind": "teapot"}})
     with pytest.raises(InvalidInputError, match="unknown generator parameter"):
         task.sample_generated(np.random.default_rng(0), n_obstacles=3)
+    with pytest.raises(InvalidInputError, match="robot"):
+        GraspTask(robot="gantry")
 
 
-# ----------------------------------------------------------------------------- a tiny NES
-
-
-def _antithetic_nes(task, envs, *, iterations, pairs, sigma, lr, seed):
-    """Plain antithetic NES on the latent mean (Wierstra et al. 2014), seeded; returns μ."""
-    rng = np.random.default_rng(seed)
-    mu = task.initial_params()
-    for _ in range(iterations):
-        eps = rng.standard_normal((pairs, mu.size))
-        diff = [
-            np.mean([task.rollout(mu + sigma * e, env) for env in envs])
-            - np.mean([task.rollout(mu - sigma * e, env) for env in envs])
-            for e in eps
-        ]
-        grad = (np.asarray(diff)[:, None] * eps).mean(axis=0) / (2.0 * sigma)
-        mu = mu - lr * grad
-    return mu
-
-
-def test_a_prior_trained_by_es_beats_the_initial_policy(task):
-    train = [task.sample_generated(np.random.default_rng([10, i])) for i in range(8)]
-    held_out = [task.sample_generated(np.random.default_rng([11, i])) for i in range(24)]
-    mu = _antithetic_nes(task, train, iterations=8, pairs=4, sigma=0.5, lr=1.0, seed=0)
-    initial = np.mean([task.rollout(task.initial_params(), e) for e in held_out])
-    trained = np.mean([task.rollout(mu, e) for e in held_out])
-    assert initial >= 0.25  # the untrained decoder touches the top: often too shallow
-    assert trained <= initial - 0.25
-
-
-def test_report_picture_and_pixel_projection(task):
-    from simulators.grasp.plot import grasp_figure, project_to_pixels
-
-    cam = task.camera
-    depth = np.full((cam.resolution, cam.resolution), cam.height - 0.05)  # a plane 5 cm high
-    pts = cam.points(depth)
-    for i, j in ((0, 0), (17, 99), (127, 64)):
-        col, row = project_to_pixels(cam, *pts[i, j])
-        assert (row, col) == pytest.approx((i, j), abs=1e-9)
-    fig = grasp_figure(task, mugs=(0, 1), n_cylinders=1)
-    assert len(fig.axes) == 3 + 2  # three meshes, the depth image, the text panel
-    image_axes = fig.axes[3]
-    assert image_axes.images[0].get_array().shape == (cam.resolution, cam.resolution)
-    assert len(image_axes.lines) >= 3  # two fingers and the closing line
-
-
-def _rollout_in_a_worker(task, z, env):
-    """Runs in a spawned worker: the task arrived pickled, without a PyBullet client."""
-    try:
-        return task._scene is None, task.rollout(z, env), task.config()
-    finally:
-        task.close()
-
-
-def test_task_ships_to_a_worker_process_without_its_client(task):
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
-    env = task.sample_real(np.random.default_rng(4))
-    z = np.zeros(LATENT_DIM)
-    z[0], z[4] = 1.0, 1.0
-    expected = task.rollout(z, env)  # the parent's client exists now; it must not travel
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=1, mp_context=context) as pool:
-        fresh, cost, config = pool.submit(_rollout_in_a_worker, task, z, env).result()
-    assert fresh  # a fresh client is made on first use in the worker
-    assert cost == expected
-    assert config == task.config()
+def test_the_planner_demonstrations_lift_their_cylinders(task):
+    """The teacher is good: its grasps (it sees the true geometry) lift every cylinder."""
+    scene = task._scene_()
+    for i in range(6):
+        env = task.sample_generated(np.random.default_rng([12, i]))
+        o, p = env["object"], env["pose"]
+        geometry = task.geometry(o)
+        dims = {k: o[k] for k in ("inner_radius", "outer_radius", "height")}
+        grasp = planner_grasps(np.random.default_rng(i), dims, p["x"], p["y"], 1)[0]
+        scene.place_object(f"planner{i}", geometry, p["x"], p["y"], p["yaw"])
+        assert scene.execute(Grasp(*grasp), o["height"]).success, (dims, grasp)
 
 
 def test_presets_use_schema_keys_and_the_requested_sizes(task):
     from pac_certify.config import resolve_config
 
     presets = task.presets()
-    assert set(presets) == {"smoke", "laptop", "paper"}
-    for name in presets:  # every key is in the pipeline's schema, every value valid
+    assert set(presets) == {"smoke", "demo", "laptop", "paper"}
+    for name in presets:
         config = resolve_config({"task": "grasp", "preset": name}, presets=presets)
         assert config.get("prior.policy") == "gaussian", name
+        assert config.get("es.sigma") == 1.0  # ES starts from the latent prior N(0, I)
         total = config.get("certify.delta") + config.get("certify.delta_prime")
         assert total == pytest.approx(0.05 if name == "smoke" else 0.01), name
-    assert presets["laptop"]["prior"]["m"] == 10
-    assert presets["laptop"]["real"]["n_envs"] == 200
+    assert presets["laptop"]["real"]["n_envs"] == 500
     assert (presets["paper"]["prior"]["m"], presets["paper"]["prior"]["l"]) == (50, 50)
     assert presets["paper"]["real"]["n_envs"] == 500
-    smoke = presets["smoke"]
-    es_rollouts = (
-        smoke["prior"]["m"]
-        * smoke["es"]["iterations"]
-        * 2
-        * smoke["es"]["pairs"]
-        * smoke["prior"]["l"]
-    )
-    assert es_rollouts <= 500  # ≤ 25 s of ES at the planning rate of 20 rollouts/s/core
-    presets["smoke"]["prior"]["m"] = 99  # a copy: the task's presets are not changed
-    assert task.presets()["smoke"]["prior"]["m"] == 3
+    assert presets["paper"]["execution"]["backend"] == "dask"
 
 
-def test_missing_pybullet_names_the_sim_extra():
-    code = (
-        "import sys; sys.modules['pybullet'] = None\n"
-        "import simulators\n"
-        "try:\n"
-        "    simulators.make('grasp')\n"
-        "except simulators.MissingDependencyError as exc:\n"
-        "    print(exc)\n"
-    )
-    proc = subprocess.run(
-        [sys.executable, "-c", code],
-        capture_output=True,
-        text=True,
-        cwd=REPO,
-        env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"},
-        timeout=60,
-    )
-    assert proc.returncode == 0, proc.stderr
-    assert "pac-certify[sim]" in proc.stdout
-    assert "pybullet" in proc.stdout
+def test_episode_settings_are_validated_by_construction():
+    s = EpisodeSettings()
+    assert s.steps(s.hold_time) == round(s.hold_time / s.time_step)

@@ -1,10 +1,12 @@
-"""Mug grasping with a Franka Panda and an overhead depth camera (the paper's §V-B), in PyBullet.
+"""Mug grasping with a Franka Panda hand and an overhead depth camera (paper §V-B), in PyBullet.
 
-``GraspTask`` (registered as ``grasp``) is the plugin; ``shapes`` builds the generator's hollow
-cylinders and the procedural mug set, ``meshes`` loads a folder of user meshes, ``scene`` runs the
-PyBullet episode, ``camera`` renders the depth image, ``policy`` is the fixed network with its
-latent input, ``export`` writes the mugs as OBJ files and ``plot`` draws them. Importing this
-package imports PyBullet and trimesh (the ``sim`` extra).
+``GraspTask`` (registered as ``grasp``) is the plugin. ``shapes`` builds the generator's hollow
+cylinders, ``mugs`` the procedural real set, ``meshes`` loads (and validates) a folder of user
+meshes, ``scene`` runs the PyBullet episode with the gripper of ``robot``, ``camera`` renders the
+depth image, ``network`` is the learned grasp network (image + latent z → grasp), ``planner`` the
+scripted cylinder grasps it was trained on (``train_network`` regenerates its weights),
+``policy`` puts camera and network together, ``export`` writes the mugs as OBJ files and ``plot``
+draws them. Importing this package imports PyBullet and trimesh (the ``sim`` extra).
 """
 
 from __future__ import annotations
@@ -12,7 +14,16 @@ from __future__ import annotations
 import pybullet  # noqa: F401  (fail here, at import, when the `sim` extra is missing)
 import trimesh  # noqa: F401
 
-from .export import export_mugs
-from .task import GraspTask
-
 __all__ = ["GraspTask", "export_mugs"]
+
+
+def __getattr__(name: str):
+    if name == "GraspTask":
+        from .task import GraspTask
+
+        return GraspTask
+    if name == "export_mugs":
+        from .export import export_mugs
+
+        return export_mugs
+    raise AttributeError(name)

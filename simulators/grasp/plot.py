@@ -2,10 +2,10 @@
 
 ``grasp_figure(task)`` returns a ``matplotlib.figure.Figure`` (matplotlib is imported here, lazily,
 from the ``report`` extra): the top row renders mugs and cylinders as shaded meshes, the bottom row
-shows the overhead depth image of one environment (a mug by default) with what the fixed
-perception found (rim centre, silhouette centroid) and the grasp the policy chose (the two fingers
-and the closing line), and the same grasp's outcome. ``GraspTask.illustrate`` (the pipeline's
-picture hook) is this figure for a given policy and environment.
+shows the overhead depth image of one environment (a mug by default) with the grasp the policy
+chose (the two fingers and the closing line), and the same grasp's outcome. ``GraspTask.illustrate``
+(the pipeline's picture hook) is this figure for a given policy and environment. This module
+never imports ``task`` (it is given the task).
 """
 
 from __future__ import annotations
@@ -15,22 +15,14 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from . import mugs as mug_set
 from . import shapes
 from .camera import DepthCamera
-from .policy import GraspCommand, ObjectFeatures
-from .shapes import FINGER_TIP_BELOW_TARGET, GRIPPER_OPENING
+from .envs import describe_object, sample_pose
+from .scene import Grasp
+from .shapes import GRIPPER_OPENING
 
-__all__ = ["describe_object", "grasp_figure", "project_to_pixels"]
-
-
-def describe_object(obj: dict) -> str:
-    """A short name for an env spec's ``object``: "mug 12", "cylinder", "mesh cup.obj"."""
-    kind = obj.get("kind")
-    if kind == "mug":
-        return f"mug {obj.get('index')}"
-    if kind == "mesh":
-        return f"mesh {obj.get('file')}"
-    return str(kind)
+__all__ = ["grasp_figure", "project_to_pixels"]
 
 
 def project_to_pixels(camera: DepthCamera, x: float, y: float, z: float) -> tuple[float, float]:
@@ -64,12 +56,12 @@ def _draw_mesh(ax, geometry: shapes.ObjectGeometry, title: str) -> None:
     ax.set_title(title, fontsize=8)
 
 
-def _draw_grasp(ax, camera, image, features: ObjectFeatures, command: GraspCommand, title: str):
+def _draw_grasp(ax, camera, image, grasp: Grasp, title: str):
     ax.imshow(image, cmap="viridis_r", vmin=float(image.min()), vmax=float(image.max()))
-    z = command.height - FINGER_TIP_BELOW_TARGET  # fingertip height
-    close = np.array([math.cos(command.yaw), math.sin(command.yaw)])
+    z = grasp.height  # fingertip height
+    close = np.array([math.cos(grasp.yaw), math.sin(grasp.yaw)])
     across = np.array([-close[1], close[0]])
-    centre = np.array([command.x, command.y])
+    centre = np.array([grasp.x, grasp.y])
     for side in (-1.0, 1.0):
         a = centre + side * 0.5 * GRIPPER_OPENING * close - 0.01 * across
         b = centre + side * 0.5 * GRIPPER_OPENING * close + 0.01 * across
@@ -80,18 +72,13 @@ def _draw_grasp(ax, camera, image, features: ObjectFeatures, command: GraspComma
         for s in (-1.0, 1.0)
     ]
     ax.plot([e[0] for e in ends], [e[1] for e in ends], color="red", lw=0.8, ls="--")
-    c, r = project_to_pixels(camera, *features.rim_center, features.top_height)
-    ax.plot(c, r, marker="+", color="white", ms=9, mew=1.5, label="rim centre")
-    c, r = project_to_pixels(camera, *features.silhouette_center, 0.0)
-    ax.plot(c, r, marker="x", color="orange", ms=6, mew=1.2, label="silhouette centroid")
-    ax.legend(loc="lower left", fontsize=6, framealpha=0.6)
     ax.set_xticks([])
     ax.set_yticks([])
     ax.set_title(title, fontsize=8)
 
 
 def grasp_figure(
-    task=None,
+    task,
     *,
     mugs: Sequence[int] = (0, 1, 2),
     n_cylinders: int = 2,
@@ -101,76 +88,64 @@ def grasp_figure(
 ):
     """Figure with ``mugs`` (indices), ``n_cylinders`` generated cylinders and one grasp.
 
-    The grasp is the policy with latent ``params`` (default: a trained-looking z: rim centre,
-    fingertips 1 cm below the top, closing across the handle) in ``env`` (default: mug
-    ``mugs[0]`` at a pose drawn from ``seed``). ``task`` is a ``GraspTask`` (one is made and
-    closed here if None).
+    The grasp is the policy with latent ``params`` (default z = 0, the latent prior's mean) in
+    ``env`` (default: mug ``mugs[0]`` at a pose drawn from ``seed``) of ``task`` (a
+    ``GraspTask``).
     """
     from matplotlib.figure import Figure
 
-    from .task import GraspTask
-
-    own = task is None
-    task = task or GraspTask()
-    try:
-        rng = np.random.default_rng(seed)
-        cylinders = [
-            task.sample_generated(np.random.default_rng([seed, 100 + k]))
-            for k in range(n_cylinders)
-        ]
-        n_top = len(mugs) + n_cylinders
-        fig = Figure(figsize=(2.0 * max(n_top, 3), 5.2), layout="constrained")
-        grid = fig.add_gridspec(2, n_top)
-        for k, index in enumerate(mugs):
-            g = shapes.mug(index)
-            _draw_mesh(
-                fig.add_subplot(grid[0, k], projection="3d"),
-                g,
-                f"mug {index} ({g.info['profile']})",
-            )
-        for k, cylinder in enumerate(cylinders):
-            o = cylinder["object"]
-            g = task.geometry(o)
-            _draw_mesh(
-                fig.add_subplot(grid[0, len(mugs) + k], projection="3d"),
-                g,
-                f"cylinder r={100 * o['inner_radius']:.1f}/{100 * o['outer_radius']:.1f} cm",
-            )
-        if params is None:
-            params = np.zeros(task.policy_dim)
-            params[0], params[4], params[7] = 1.0, 1.0, 1.0
-        if env is None:
-            env = {
-                "object": {"kind": "mug", "set": shapes.MUG_SET, "index": int(mugs[0])},
-                "pose": GraspTask._pose(rng),
-            }
-        record = task.run_episode(np.asarray(params, dtype=np.float64), env, keep_image=True)
-        half = n_top // 2
-        ax = fig.add_subplot(grid[1, :half] if half else grid[1, 0])
-        verdict = "lifted (cost 0)" if record.cost == 0.0 else "failed (cost 1)"
-        _draw_grasp(
-            ax,
-            task.camera,
-            record.image,
-            record.features,
-            record.command,
-            f"depth image of {describe_object(env['object'])} and the chosen grasp: {verdict}",
+    rng = np.random.default_rng(seed)
+    cylinders = [
+        task.sample_generated(np.random.default_rng([seed, 100 + k])) for k in range(n_cylinders)
+    ]
+    n_top = len(mugs) + n_cylinders
+    fig = Figure(figsize=(2.0 * max(n_top, 3), 5.2), layout="constrained")
+    grid = fig.add_gridspec(2, n_top)
+    for k, index in enumerate(mugs):
+        g = mug_set.mug(index)
+        _draw_mesh(
+            fig.add_subplot(grid[0, k], projection="3d"),
+            g,
+            f"mug {index} ({g.info['profile']})",
         )
-        info = fig.add_subplot(grid[1, half:])
-        info.set_axis_off()
-        cmd, f = record.command, record.features
-        lines = [
-            "policy: fixed perception + latent decoder, z ∈ R¹⁰",
-            f"grasp x = {cmd.x:.4f} m, y = {cmd.y:.4f} m",
-            f"fingertips {1000 * (cmd.height - FINGER_TIP_BELOW_TARGET):.1f} mm above the table "
-            f"(top {1000 * f.top_height:.1f} mm)",
-            f"closing yaw {math.degrees(cmd.yaw):.1f}°, object yaw "
-            f"{math.degrees(env['pose']['yaw']):.1f}°",
-            f"object lowest point at the end: {1000 * record.outcome.object_bottom:.0f} mm "
-            f"({record.outcome.steps} steps at 240 Hz)",
-        ]
-        info.text(0.0, 0.95, "\n".join(lines), va="top", fontsize=8, family="monospace")
-        return fig
-    finally:
-        if own:
-            task.close()
+    for k, cylinder in enumerate(cylinders):
+        o = cylinder["object"]
+        g = task.geometry(o)
+        _draw_mesh(
+            fig.add_subplot(grid[0, len(mugs) + k], projection="3d"),
+            g,
+            f"cylinder r={100 * o['inner_radius']:.1f}/{100 * o['outer_radius']:.1f} cm",
+        )
+    if params is None:
+        params = np.zeros(task.policy_dim)
+    if env is None:
+        env = {
+            "object": {"kind": "mug", "set": mug_set.MUG_SET, "index": int(mugs[0] if mugs else 0)},
+            "pose": sample_pose(rng),
+        }
+    record = task.run_episode(np.asarray(params, dtype=np.float64), env, keep_image=True)
+    half = n_top // 2
+    ax = fig.add_subplot(grid[1, :half] if half else grid[1, 0])
+    verdict = "lifted (cost 0)" if record.cost == 0.0 else "failed (cost 1)"
+    _draw_grasp(
+        ax,
+        task.camera,
+        record.image,
+        record.grasp,
+        f"depth image of {describe_object(env['object'])} and the chosen grasp: {verdict}",
+    )
+    info = fig.add_subplot(grid[1, half:])
+    info.set_axis_off()
+    g, o = record.grasp, record.outcome
+    lines = [
+        "policy: learned grasp network of the depth image and z ∈ R¹⁰",
+        f"grasp x = {g.x:.4f} m, y = {g.y:.4f} m",
+        f"fingertips {1000 * g.height:.1f} mm above the table "
+        f"(top seen at {1000 * record.observation.top:.1f} mm)",
+        f"closing yaw {math.degrees(g.yaw):.1f}°, object yaw "
+        f"{math.degrees(env['pose']['yaw']):.1f}°",
+        f"object lowest point after the 2 s hold: {1000 * o.object_bottom:.0f} mm "
+        f"({o.steps} physics steps)",
+    ]
+    info.text(0.0, 0.95, "\n".join(lines), va="top", fontsize=8, family="monospace")
+    return fig

@@ -128,7 +128,9 @@ class _Gripper:
 
     def _reset_fingers(self, opening: float = FINGER_OPEN) -> None:
         for j in self.fingers:
-            pb.resetJointState(self.body, j, opening, targetVelocity=0.0, physicsClientId=self.client)
+            pb.resetJointState(
+                self.body, j, opening, targetVelocity=0.0, physicsClientId=self.client
+            )
         self.drive_fingers(opening, 100.0)
 
     def drive_fingers(self, target: float, force: float) -> None:
@@ -229,7 +231,9 @@ class PandaArm(_Gripper):
         _invisible(self.body, client)
         self._setup_fingers()
         self._twin_client = pb.connect(pb.DIRECT)
-        self._twin = pb.loadURDF(urdf, [0, 0, 0], useFixedBase=True, physicsClientId=self._twin_client)
+        self._twin = pb.loadURDF(
+            urdf, [0, 0, 0], useFixedBase=True, physicsClientId=self._twin_client
+        )
         info = [pb.getJointInfo(self.body, j, physicsClientId=client) for j in self.ARM_JOINTS]
         self._lower = [i[8] for i in info]
         self._upper = [i[9] for i in info]
@@ -262,7 +266,9 @@ class PandaArm(_Gripper):
             seed = np.asarray(q[:7], dtype=np.float64)
             for j, qj in zip(self.ARM_JOINTS, seed, strict=True):
                 pb.resetJointState(self._twin, j, float(qj), **c)
-            reached = pb.getLinkState(self._twin, self.HAND_LINK, computeForwardKinematics=1, **c)[4]
+            reached = pb.getLinkState(self._twin, self.HAND_LINK, computeForwardKinematics=1, **c)[
+                4
+            ]
             if math.dist(reached, target) < 5e-5:
                 break
         return seed

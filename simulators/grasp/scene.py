@@ -25,11 +25,11 @@ The episode (``GraspScene.execute``), every motion simulated at ``EpisodeSetting
 
 Speed without cutting corners (``benchmarks/bench_grasp.py`` measures each): the physics runs at
 120 Hz with 50 solver iterations, the static hold at 60 Hz (``--fidelity`` compares the
-outcomes with a 480 Hz, 100-iteration reference and with the whole Panda arm); the object starts asleep on the table (a resting body
-costs nothing until the gripper touches it, which wakes it: the mug's ~25 table contacts are
-otherwise solved every step of the approach); the gripper is the Franka Hand on a Cartesian
-controller (``robot``); the table is a plane; collision shapes are built once per object and
-process.
+outcomes with a 480 Hz, 100-iteration reference and with the whole Panda arm); the object starts
+asleep on the table (a resting body costs nothing until the gripper touches it, which wakes it:
+the mug's ~25 table contacts are otherwise solved every step of the approach); the gripper is
+the Franka Hand on a Cartesian controller (``robot``); the table is a plane; collision shapes are
+built once per object and process.
 
 Friction: Bullet multiplies the two bodies' coefficients: a finger (1.0) on an object
 (``ObjectGeometry.friction``, 0.8 unless the object says otherwise) gives μ = 0.8, an object on
@@ -400,4 +400,3 @@ class GraspScene:
             opening=opening,
             steps=steps,
         )
-

@@ -4,26 +4,26 @@ Environments (JSON specs)::
 
     {"object": {"kind": "cylinder", "inner_radius": r_i, "outer_radius": r_o, "height": h},
      "pose": {"x": x, "y": y, "yaw": yaw}}
-    {"object": {"kind": "mug", "set": "procedural-v1", "index": i}, "pose": {...}}
+    {"object": {"kind": "mug", "set": "procedural-v2", "index": i}, "pose": {...}}
     {"object": {"kind": "mesh", "file": "relative/path.obj", "sha256": "..."}, "pose": {...}}
 
-with x ~ U[0.45, 0.55] m, y ~ U[-0.05, 0.05] m, yaw ~ U[-π, π] (upright objects).
+with the pose from ``envs.POSE_RANGES`` (the paper's, upright objects).
 
-- ``sample_real`` (the real distribution D): a mug drawn uniformly from the ``n_mugs`` procedural
-  mugs (mug i is built from seed i, so D is uniform over that finite set, times the pose; make
-  ``n_mugs`` large for a set with practically no repeats), or, with ``real="meshes"``, a file
-  drawn uniformly from ``mesh_folder``.
+- ``sample_real`` (the real distribution D): a mug drawn uniformly from the first ``n_mugs`` of
+  the procedural set (``mugs``; mug i is built from seed i, so D is uniform over that finite set,
+  times the pose), or, with ``real="meshes"``, a file drawn uniformly from ``mesh_folder``.
 - ``sample_generated`` (D_gen): a hollow cylinder with the paper's size rules
   (``shapes.sample_cylinder_dims``), parameters in ``generator_defaults``.
 
-Policy: θ = z ∈ R¹⁰, the latent input of the fixed network in ``policy`` (its docstring explains
-the design and how a Gaussian over z becomes a prior policy). Episode and cost: see ``scene``; the
-cost is 0 if the object is lifted and held clear of the table at the end, else 1.
+Policy: θ = z ∈ R¹⁰, the latent input of the frozen grasp network (``network``, ``policy``);
+``initial_params() = 0`` is the mean of the untrained latent prior N(0, I). Episode and cost: see
+``scene``; the cost is 0 if the object is lifted 10 cm and held clear of the table after 2 s,
+else 1.
 
 Each task object owns (lazily) one PyBullet DIRECT client, reused for every rollout; object
-geometries and the perception output of each environment (the rendered depth image does not depend
-on θ) are cached per process, which changes no result: a rollout is a pure function of (θ, spec).
-The task pickles without its client, so process pools can ship it to workers.
+geometries and each environment's observation (image encoding and seen top: they do not depend
+on θ) are cached per process, which changes no result: a rollout is a pure function of
+(θ, spec, network weights). The task pickles without its client, so process pools can ship it.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ import json
 import math
 import time
 from collections import OrderedDict
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -42,27 +42,27 @@ import numpy as np
 from pac_certify.errors import InvalidInputError
 
 from ..base import EnvSpec, Task
-from . import shapes
+from . import meshes, mugs, shapes
 from .camera import DepthCamera
-from .meshes import MeshLibrary
-from .policy import LATENT_DIM, GraspCommand, ObjectFeatures, decode_grasp, extract_features
-from .scene import Grasp, GraspOutcome, GraspScene
+from .envs import POSE_RANGES, describe_object, sample_pose
+from .network import WEIGHTS_FILE, GraspNetwork, default_network
+from .policy import LATENT_DIM, Observation, command, observe
+from .robot import ROBOTS
+from .scene import EpisodeSettings, Grasp, GraspOutcome, GraspScene
 
 __all__ = ["POSE_RANGES", "EpisodeRecord", "GraspTask"]
 
-#: the paper's placement distribution: x, y in metres, yaw in radians
-POSE_RANGES = {"x": (0.45, 0.55), "y": (-0.05, 0.05), "yaw": (-math.pi, math.pi)}
 _GEOMETRY_CACHE = 512
-_FEATURE_CACHE = 4096
+_OBSERVATION_CACHE = 4096
 
 
 @dataclass(frozen=True)
 class EpisodeRecord:
     """Everything one rollout saw and did (for plots and debugging)."""
 
-    image: np.ndarray | None  # normalised depth image (None when the features came from cache)
-    features: ObjectFeatures
-    command: GraspCommand
+    image: np.ndarray | None  # normalised depth image (None when the observation was cached)
+    observation: Observation
+    grasp: Grasp
     outcome: GraspOutcome
 
     @property
@@ -82,14 +82,10 @@ def _number(d: Mapping[str, Any], key: str, where: str) -> float:
 
 
 class GraspTask(Task):
-    """Franka Panda grasping an object seen by an overhead depth camera (paper §V-B)."""
+    """A Franka Panda hand grasping an object seen by an overhead depth camera (paper §V-B)."""
 
     name: ClassVar[str] = "grasp"
-    generator_defaults: ClassVar[Mapping[str, Any]] = {
-        "max_inner_radius": 0.0175,  # m; the widest cylinder is then 7 cm across
-        "min_inner_radius": 0.01,
-        "min_wall": 0.003,
-    }
+    generator_defaults: ClassVar[Mapping[str, Any]] = dict(shapes.GENERATOR_DEFAULTS)
 
     def __init__(
         self,
@@ -100,6 +96,11 @@ class GraspTask(Task):
         mesh_scale: float = 1.0,
         mesh_up_axis: str = "z",
         cache_dir: str | None = None,
+        robot: str = "hand",
+        network: str | None = None,
+        mesh_max_vertices: int = meshes.MAX_VERTICES,
+        mesh_max_faces: int = meshes.MAX_FACES,
+        vhacd_timeout: float = meshes.VHACD_TIMEOUT,
     ):
         if real not in ("mugs", "meshes"):
             raise InvalidInputError(f"real must be 'mugs' or 'meshes', got {real!r}")
@@ -107,24 +108,36 @@ class GraspTask(Task):
             raise InvalidInputError(f"n_mugs must be an integer >= 1, got {n_mugs!r}")
         if real == "meshes" and mesh_folder is None:
             raise InvalidInputError("real='meshes' needs mesh_folder (a folder of OBJ/STL files)")
+        if robot not in ROBOTS:
+            raise InvalidInputError(f"robot must be one of {', '.join(ROBOTS)}, got {robot!r}")
+        if network is not None and not isinstance(network, str):
+            raise InvalidInputError(f"network must be a path to a weights file, got {network!r}")
         self.real, self.n_mugs = real, n_mugs
         self.mesh_folder, self.mesh_units = mesh_folder, mesh_units
         self.mesh_scale, self.mesh_up_axis, self.cache_dir = mesh_scale, mesh_up_axis, cache_dir
+        self.robot, self.network_file = robot, network
+        self.mesh_max_vertices, self.mesh_max_faces = mesh_max_vertices, mesh_max_faces
+        self.vhacd_timeout = vhacd_timeout
         self._meshes = (
-            MeshLibrary(
+            meshes.MeshLibrary(
                 mesh_folder,
                 units=mesh_units,
                 scale=mesh_scale,
                 up_axis=mesh_up_axis,
                 cache_dir=cache_dir,
+                max_vertices=mesh_max_vertices,
+                max_faces=mesh_max_faces,
+                vhacd_timeout=vhacd_timeout,
             )
             if mesh_folder is not None
             else None
         )
         self.camera = DepthCamera()
-        self._scene = None
+        self.settings = EpisodeSettings()
+        self._network: GraspNetwork | None = None
+        self._scene: GraspScene | None = None
         self._geometries: OrderedDict[str, shapes.ObjectGeometry] = OrderedDict()
-        self._features: OrderedDict[str, ObjectFeatures] = OrderedDict()
+        self._observations: OrderedDict[str, Observation] = OrderedDict()
         self.profile = {"setup": 0.0, "camera": 0.0, "policy": 0.0, "physics": 0.0, "n": 0}
 
     # ------------------------------------------------------------------ protocol
@@ -134,7 +147,7 @@ class GraspTask(Task):
         return LATENT_DIM
 
     def initial_params(self) -> np.ndarray:
-        """z = 0: the decoder's untrained mean proposal (see ``policy``)."""
+        """z = 0: the mean of the untrained latent prior N(0, I) (see ``policy``)."""
         return np.zeros(LATENT_DIM, dtype=np.float64)
 
     def config(self) -> dict[str, Any]:
@@ -146,19 +159,32 @@ class GraspTask(Task):
             "mesh_scale": self.mesh_scale,
             "mesh_up_axis": self.mesh_up_axis,
             "cache_dir": self.cache_dir,
+            "robot": self.robot,
+            "network": self.network_file,
+            "mesh_max_vertices": self.mesh_max_vertices,
+            "mesh_max_faces": self.mesh_max_faces,
+            "vhacd_timeout": self.vhacd_timeout,
         }
 
-    @staticmethod
-    def _pose(rng: np.random.Generator) -> dict[str, float]:
-        return {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in POSE_RANGES.items()}
+    @property
+    def network(self) -> GraspNetwork:
+        """The frozen grasp network (the shipped weights unless ``network`` names a file)."""
+        if self._network is None:
+            path = self.network_file or str(WEIGHTS_FILE)
+            self._network = default_network(path)
+        return self._network
+
+    def fingerprint(self) -> dict[str, str]:
+        """Hashes of the data files a rollout depends on: the network's weights."""
+        return {"grasp_network_sha256": self.network.sha256}
 
     def sample_real(self, rng: np.random.Generator) -> EnvSpec:
         """A real environment E ~ D: a mug of the procedural set (or a user mesh) and a pose."""
         if self.real == "meshes":
             obj: dict[str, Any] = self._meshes.spec(int(rng.integers(len(self._meshes.files))))
         else:
-            obj = {"kind": "mug", "set": shapes.MUG_SET, "index": int(rng.integers(self.n_mugs))}
-        return {"object": obj, "pose": self._pose(rng)}
+            obj = {"kind": "mug", "set": mugs.MUG_SET, "index": int(rng.integers(self.n_mugs))}
+        return {"object": obj, "pose": sample_pose(rng)}
 
     def sample_generated(self, rng: np.random.Generator, **generator_params: Any) -> EnvSpec:
         """A synthetic environment from D_gen: a hollow cylinder (paper's size rules) and a pose."""
@@ -170,10 +196,10 @@ class GraspTask(Task):
             )
         params = {**self.generator_defaults, **generator_params}
         dims = shapes.sample_cylinder_dims(rng, **params)
-        return {"object": {"kind": "cylinder", **dims}, "pose": self._pose(rng)}
+        return {"object": {"kind": "cylinder", **dims}, "pose": sample_pose(rng)}
 
     def rollout(self, params: np.ndarray, env: EnvSpec) -> float:
-        """C(π_z; E) ∈ {0, 1}: 0 if the object is lifted and held clear of the table."""
+        """C(π_z; E) ∈ {0, 1}: 0 if the object is lifted 10 cm and held clear of the table."""
         return self.run_episode(params, env).cost
 
     def presets(self) -> Mapping[str, Mapping[str, Any]]:
@@ -189,17 +215,16 @@ class GraspTask(Task):
         obj = env.get("object", {}) if isinstance(env, Mapping) else {}
         if self.real == "mugs":
             first = int(obj["index"]) if obj.get("kind") == "mug" else 0
-            mugs = tuple(dict.fromkeys([first, 0, 1, 2]))[:3]
+            shown = tuple(dict.fromkeys([first, 0, 1, 2]))[:3]
             real_words = "three mugs of the real set (the procedural mugs: the distribution D)"
         else:
-            mugs, real_words = (), "no procedural mugs (the real set is the user's meshes)"
-        figure = grasp_figure(self, mugs=mugs, n_cylinders=2, params=params, env=env)
+            shown, real_words = (), "no procedural mugs (the real set is the user's meshes)"
+        figure = grasp_figure(self, mugs=shown, n_cylinders=2, params=params, env=env)
         caption = (
             f"Top: {real_words} and two hollow cylinders of the generative model D_gen that the "
-            "prior policies were trained on. Bottom: the overhead 128×128 depth image of one "
-            "environment with what the fixed perception found (rim centre +, silhouette "
-            "centroid ×), the grasp the policy chose (fingers in red, closing line dashed) and "
-            "its outcome."
+            "grasp network and the prior policies were trained on. Bottom: the overhead 128×128 "
+            "depth image of one environment, the grasp the policy chose (fingers in red, "
+            "closing line dashed) and its outcome."
         )
         return [("Mugs, cylinders and one grasp", caption, figure)]
 
@@ -211,8 +236,9 @@ class GraspTask(Task):
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
         state["_scene"] = None
+        state["_network"] = None
         state["_geometries"] = OrderedDict()
-        state["_features"] = OrderedDict()
+        state["_observations"] = OrderedDict()
         return state
 
     # ------------------------------------------------------------------ episode
@@ -231,40 +257,37 @@ class GraspTask(Task):
                 _number(obj, "height", "object"),
             )
         elif kind == "mug":
-            if obj.get("set") != shapes.MUG_SET:
+            if obj.get("set") != mugs.MUG_SET:
                 raise InvalidInputError(
-                    f"env object.set must be {shapes.MUG_SET!r}, got {obj.get('set')!r}"
+                    f"env object.set must be {mugs.MUG_SET!r}, got {obj.get('set')!r}"
                 )
-            geom = shapes.mug(obj.get("index"))
+            geom = mugs.mug(obj.get("index"))
         elif kind == "mesh":
             if self._meshes is None:
                 raise InvalidInputError("a 'mesh' env needs the task's mesh_folder")
             geom = self._meshes.geometry(str(obj.get("file")), str(obj.get("sha256")))
-            tallest = self.camera.height - self.camera.near - 0.02
-            if geom.top_height > tallest:
-                raise InvalidInputError(
-                    f"mesh file {obj.get('file')!r} is {geom.top_height:.3f} m tall; the overhead "
-                    f"camera sees objects up to {tallest:.2f} m (check mesh_units / mesh_scale)"
-                )
         else:
             raise InvalidInputError(
                 f"env object.kind must be 'cylinder', 'mug' or 'mesh', got {kind!r}"
+            )
+        tallest = self.settings.start_height - 0.03
+        if geom.top_height > tallest:
+            raise InvalidInputError(
+                f"object {describe_object(obj)} is {geom.top_height:.3f} m tall; the gripper "
+                f"starts {self.settings.start_height} m above the table, so objects up to "
+                f"{tallest:.2f} m can be grasped (check mesh_units / mesh_scale)"
             )
         self._geometries[key] = geom
         while len(self._geometries) > _GEOMETRY_CACHE:
             self._geometries.popitem(last=False)
         return geom
 
-    def _scene_(self):
+    def _scene_(self) -> GraspScene:
         if self._scene is None:
-            self._scene = GraspScene(self.camera)
+            self._scene = GraspScene(self.camera, settings=self.settings, robot=self.robot)
         return self._scene
 
-    def run_episode(
-        self, params: np.ndarray, env: EnvSpec, *, keep_image: bool = False
-    ) -> EpisodeRecord:
-        """One rollout with everything it saw and did; ``rollout`` is its cost."""
-        t0 = time.perf_counter()
+    def _parse(self, params: np.ndarray, env: EnvSpec) -> tuple[np.ndarray, tuple, Mapping]:
         z = np.asarray(params, dtype=np.float64)
         if z.shape != (LATENT_DIM,) or not np.isfinite(z).all():
             raise InvalidInputError(
@@ -272,29 +295,35 @@ class GraspTask(Task):
             )
         if not isinstance(env, Mapping) or "object" not in env or "pose" not in env:
             raise InvalidInputError("env must be a dict with 'object' and 'pose' entries")
-        pose = env["pose"]
-        x, y, yaw = (_number(pose, k, "pose") for k in ("x", "y", "yaw"))
-        geom = self.geometry(env["object"])
+        pose = tuple(_number(env["pose"], k, "pose") for k in ("x", "y", "yaw"))
+        return z, pose, env["object"]
+
+    def run_episode(
+        self, params: np.ndarray, env: EnvSpec, *, keep_image: bool = False
+    ) -> EpisodeRecord:
+        """One rollout with everything it saw and did; ``rollout`` is its cost."""
+        t0 = time.perf_counter()
+        z, (x, y, yaw), obj = self._parse(params, env)
+        geom = self.geometry(obj)
         scene = self._scene_()
-        scene.reset_arm()
-        scene.place_object(_canonical(env["object"]), geom, x, y, yaw)
+        scene.place_object(_canonical(obj), geom, x, y, yaw)
         t1 = time.perf_counter()
-        env_key = _canonical({"object": env["object"], "pose": [x, y, yaw]})
+        key = _canonical({"object": obj, "pose": [x, y, yaw]})
+        observation = self._observations.get(key)
         image = None
-        features = self._features.get(env_key)
-        if features is None or keep_image:
+        if observation is None or keep_image:
             image = self.camera.normalise(scene.render_depth())
-        t2 = time.perf_counter()
-        if features is None:
-            features = extract_features(image, self.camera)
-            self._features[env_key] = features
-            while len(self._features) > _FEATURE_CACHE:
-                self._features.popitem(last=False)
+        if observation is None:
+            observation = observe(image, self.camera, self.network)
+            self._observations[key] = observation
+            while len(self._observations) > _OBSERVATION_CACHE:
+                self._observations.popitem(last=False)
         else:
-            self._features.move_to_end(env_key)
-        command = decode_grasp(features, z)
+            self._observations.move_to_end(key)
+        t2 = time.perf_counter()
+        grasp = command(observation, z, self.camera, self.network)
         t3 = time.perf_counter()
-        outcome = scene.execute(Grasp(command.x, command.y, command.height, command.yaw))
+        outcome = scene.execute(grasp, observation.top)
         t4 = time.perf_counter()
         p = self.profile
         p["setup"] += t1 - t0
@@ -302,4 +331,17 @@ class GraspTask(Task):
         p["policy"] += t3 - t2
         p["physics"] += t4 - t3
         p["n"] += 1
-        return EpisodeRecord(image, features, command, outcome)
+        return EpisodeRecord(image, observation, grasp, outcome)
+
+    def evaluate(self, params_batch: np.ndarray, envs: Sequence[EnvSpec]) -> np.ndarray:
+        """Costs of P policies on n environments (P × n), environment by environment.
+
+        Each environment's observation is computed once and reused for the P policies; the
+        numbers are exactly ``rollout``'s.
+        """
+        params_batch = np.atleast_2d(np.asarray(params_batch, dtype=np.float64))
+        out = np.empty((len(params_batch), len(envs)), dtype=np.float64)
+        for j, env in enumerate(envs):
+            for i, params in enumerate(params_batch):
+                out[i, j] = self.rollout(params, env)
+        return out

@@ -1,0 +1,79 @@
+"""The learned grasp network: its weights reproduce from the script, ES on cylinders improves on
+the untrained latent prior N(0, I), and the cylinder-trained policy's success on mugs is measured
+(the gap between the generative model and the real mugs)."""
+
+from __future__ import annotations
+
+import hashlib
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import REPO
+
+from pac_certify.es import ESConfig, train_es
+from simulators.grasp import GraspTask
+from simulators.grasp.network import LATENT_DIM, WEIGHTS_FILE
+
+
+@pytest.fixture(scope="module")
+def task():
+    t = GraspTask()
+    yield t
+    t.close()
+
+
+@pytest.mark.slow
+def test_the_shipped_weights_reproduce_bit_for_bit_from_the_script(tmp_path):
+    out = tmp_path / "w.npz"
+    proc = subprocess.run(
+        [sys.executable, "-m", "simulators.grasp.train_network", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"},
+        timeout=1200,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    shipped = hashlib.sha256(WEIGHTS_FILE.read_bytes()).hexdigest()
+    assert hashlib.sha256(out.read_bytes()).hexdigest() == shipped
+    assert shipped in proc.stdout
+
+
+def _gaussian_cost(task, mean, std, envs, seed):
+    """Cost of the policy distribution N(mean, diag std²): one fresh draw per environment."""
+    rng = np.random.default_rng(seed)
+    return float(
+        np.mean([task.rollout(mean + std * rng.standard_normal(LATENT_DIM), e) for e in envs])
+    )
+
+
+@pytest.fixture(scope="module")
+def es_prior(task):
+    """ES (algorithm A) on 8 cylinders from the latent prior N(0, I), as the presets run it."""
+    train = [task.sample_generated(np.random.default_rng([20, i])) for i in range(8)]
+    config = ESConfig(
+        iterations=4, pairs=3, sigma=1.0, learning_rate=0.3, std_learning_rate=0.1, min_sigma=0.05
+    )
+    res = train_es(task.evaluate, train, task.initial_params(), seed=0, config=config)
+    return np.asarray(res.mean), np.asarray(res.std)
+
+
+def test_es_on_cylinders_improves_on_the_untrained_latent_prior(task, es_prior):
+    held_out = [task.sample_generated(np.random.default_rng([21, i])) for i in range(30)]
+    untrained = _gaussian_cost(task, np.zeros(LATENT_DIM), np.ones(LATENT_DIM), held_out, 1)
+    trained = _gaussian_cost(task, *es_prior, held_out, 1)
+    print(f"\ncylinders: N(0, I) fails {untrained:.2f}, the ES prior fails {trained:.2f}")
+    assert trained < untrained - 0.1
+
+
+def test_the_cylinder_trained_policy_on_mugs_is_measured(task, es_prior):
+    """The generator-vs-real gap: the same prior fails more often on the real mugs."""
+    cylinders = [task.sample_generated(np.random.default_rng([22, i])) for i in range(30)]
+    mugs = [task.sample_real(np.random.default_rng([23, i])) for i in range(30)]
+    on_cylinders = _gaussian_cost(task, *es_prior, cylinders, 2)
+    on_mugs = _gaussian_cost(task, *es_prior, mugs, 2)
+    print(f"\nES prior fails {on_cylinders:.2f} of cylinders and {on_mugs:.2f} of mugs")
+    assert 0.0 <= on_mugs <= 1.0
+    assert on_mugs >= on_cylinders
