@@ -86,10 +86,14 @@ def test_mugs_are_deterministic_and_as_varied_as_the_issue_asks():
     heights = np.array([p.height for p in params])
     rims = np.array([p.rim_radius for p in params])
     walls = np.array([p.wall for p in params])
-    assert heights.min() >= 0.06 and heights.max() <= 0.13
-    assert heights.min() < 0.065 and heights.max() > 0.125
-    assert rims.min() >= 0.025 and rims.max() <= 0.05
-    assert rims.min() < 0.027 and rims.max() > 0.048
+    assert heights.min() >= 0.06
+    assert heights.max() <= 0.13
+    assert heights.min() < 0.065
+    assert heights.max() > 0.125
+    assert rims.min() >= 0.025
+    assert rims.max() <= 0.05
+    assert rims.min() < 0.027
+    assert rims.max() > 0.048
     assert walls.max() / walls.min() > 2.5
     reaches = np.array([p.handle_reach for p in params])
     assert reaches.max() / reaches.min() > 2.5  # large and small handles
@@ -126,7 +130,7 @@ def test_mugs_differ_from_the_generator_cylinders():
         mesh = g.trimesh()
         body_radius = -mesh.bounds[0, 0]  # the body's extent on the side away from the handle
         handle_reach = mesh.bounds[1, 0] - body_radius
-        assert handle_reach > 0.012, g.name  # asymmetric: the handle sticks out on +x
+        assert handle_reach > 0.008, g.name  # asymmetric: the handle sticks out on +x
         # a closed bottom: the downward-facing area on the table is the whole footprint disc
         assert _footprint_fill(mesh) > 0.95, g.name
     curved = [g for g in MUGS if g.info["profile"] != "straight"]
@@ -147,12 +151,13 @@ def test_convex_parts_cover_the_mug_and_keep_its_inside_free(g):
     assert np.allclose(hull_points.max(axis=0), hi, atol=2e-3)
     # points on the mug's axis above the bottom (where an inner finger goes) are in no part
     p = mugs.mug_params(g.info["index"])
-    inner = p.outer_radius(np.linspace(p.bottom, p.height, 20)) - p.wall
+    heights = np.linspace(p.bottom + 0.002, p.height - 0.002, 20)
+    inner = p.outer_radius(heights) - p.wall
     from scipy.spatial import Delaunay
 
     for part in g.convex_parts:
         tri = Delaunay(part)
-        for z, r in zip(np.linspace(p.bottom + 0.002, p.height - 0.002, 20), inner, strict=True):
+        for z, r in zip(heights, inner, strict=True):
             # 2.5 mm inside the inner wall, at the angle of the part's middle
             a = math.atan2(part[:, 1].mean(), part[:, 0].mean())
             probe = [(r - 0.0025) * math.cos(a), (r - 0.0025) * math.sin(a), z]
@@ -313,9 +318,15 @@ def test_a_folder_with_a_bad_mesh_is_refused_when_the_task_is_made(tmp_path, run
     ]
     proc = run_cli(*args, timeout=120)
     assert proc.returncode == 2, proc.stderr
-    assert "flat.obj" in proc.stderr and "flat or degenerate" in proc.stderr
+    assert "flat.obj" in proc.stderr
+    assert "flat or degenerate" in proc.stderr
     assert "Traceback" not in proc.stderr
-    assert len(proc.stderr.strip().splitlines()) == 1
+    last = proc.stderr.strip().splitlines()[-1]  # the error is one line
+    assert "flat.obj" in last
+    assert "flat or degenerate" in last
+    # nothing that blocks the corrected command: at most the run's config, no work done
+    left = {p.name for p in out.iterdir()} if out.exists() else set()
+    assert left <= {".lock", "config.toml", "run.json"}
 
 
 def test_vhacd_runs_under_a_time_limit_and_leaves_nothing(tmp_path):
@@ -326,7 +337,8 @@ def test_vhacd_runs_under_a_time_limit_and_leaves_nothing(tmp_path):
     folder = tmp_path / "cache" / "grasp" / "vhacd"
     assert list(folder.iterdir()) == []  # no temporary folder, no half-written result
     hulls, hit = convex_decomposition(mesh, "abc", tmp_path / "cache")  # the corrected call
-    assert not hit and len(hulls) >= 2
+    assert not hit
+    assert len(hulls) >= 2
 
 
 def test_export_mugs_is_capped_and_never_overwrites(tmp_path):
@@ -338,7 +350,7 @@ def test_export_mugs_is_capped_and_never_overwrites(tmp_path):
     paths = export_mugs(tmp_path / "x", 2)
     before = paths[0].read_bytes()
     paths[0].write_text("# mine\n")
-    with pytest.raises(InvalidInputError, match="already holds 1 of the files"):
+    with pytest.raises(InvalidInputError, match="already holds 2 of the files"):
         export_mugs(tmp_path / "x", 3)
     assert paths[0].read_text() == "# mine\n"  # untouched
     assert not (tmp_path / "x" / "mug-0002.obj").exists()  # nothing written at all

@@ -47,11 +47,14 @@ def _pinch(scene, geometry=TYPICAL, *, dx=0.0, depth=0.02, phi=0.4, key="typical
 
 def test_a_rim_pinch_lifts_and_holds_the_tube_10_cm(scene):
     s = scene.settings
-    assert s.lift_height == 0.10 and s.hold_time >= 2.0 and s.success_height == 0.08
+    assert s.lift_height == 0.10
+    assert s.hold_time >= 2.0
+    assert s.success_height == 0.08
     for phi in (0.0, 1.1, -2.5):
         outcome = _pinch(scene, phi=phi)
         assert outcome.success, outcome
-        assert outcome.held and not outcome.on_table
+        assert outcome.held
+        assert not outcome.on_table
         assert 0.09 < outcome.object_bottom < 0.11  # it followed the hand up by ~10 cm
         # the whole episode was simulated: descent, close, a 0.5 s lift and the 2 s hold
         hold = round(s.hold_time / s.hold_time_step)
@@ -116,7 +119,7 @@ def test_the_network_is_the_shipped_file_and_its_hash_is_the_task_fingerprint(ta
     assert task.fingerprint() == {"grasp_network_sha256": net.sha256}
     assert WEIGHTS_FILE.stat().st_size < 200_000  # a small data file
     # never unpickled: a file with an object array is refused
-    with pytest.raises(InvalidInputError, match="not an npz|not a"):
+    with pytest.raises(InvalidInputError, match=r"not an npz|not a"):
         GraspNetwork.from_bytes(b"PK\x03\x04junk")
 
 
