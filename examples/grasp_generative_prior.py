@@ -1,15 +1,19 @@
 """The paper's mug-grasping example (§V-B): a generative-model prior certified on real mugs.
 
-A Franka Panda grasps mugs seen by an overhead depth camera (PyBullet). The generative model
-D_gen makes hollow cylinders; ES (algorithm A) trains one Gaussian policy over the latent z of a
-fixed grasp network on each of m synthetic cylinder datasets; those m Gaussians are the prior
-policies, frozen before any real mug is drawn. The "real" environments are the shipped procedural
-mugs. The posterior is a mixture of the Gaussian priors, certified with the sampled PAC-Bayes
-bound (confidence 1 − δ − δ′), next to the data-splitting baseline of Veer et al. 2020 and the
-failure rate on held-out mugs.
+A Franka Panda hand grasps mugs seen by an overhead depth camera (PyBullet) and must lift them
+10 cm and hold them 2 s. The policy is the paper's: a convolutional network of the 128×128 depth
+image and a latent z ∈ R¹⁰, its weights learned on generated hollow cylinders only and frozen
+(``simulators.grasp.network``; their SHA-256 is in the certificate). The generative model D_gen
+makes hollow cylinders; ES (algorithm A) trains one Gaussian over z on each of m synthetic
+cylinder datasets, starting from the untrained latent prior N(0, I); those m Gaussians are the
+prior policies, frozen before any real mug is drawn. The "real" environments are the shipped
+procedural mugs (500 by default). The posterior is a mixture of the Gaussian priors, certified
+with the sampled PAC-Bayes bound (confidence 1 − δ − δ′), next to the data-splitting baseline of
+Veer et al. 2020 and the failure rate on held-out mugs.
 
     python examples/grasp_generative_prior.py --preset smoke --out runs/grasp-smoke
-    python examples/grasp_generative_prior.py --preset laptop --out runs/grasp-laptop
+    python examples/grasp_generative_prior.py --preset demo --out runs/grasp-demo      # ≤ 10 min
+    python examples/grasp_generative_prior.py --preset laptop --out runs/grasp-laptop  # ≤ 45 min
 
 is the same as ``pac-certify run --task grasp --preset laptop --out runs/grasp-laptop`` (which also
 renders certificate.html / .md). Re-running the same command resumes an interrupted run. Needs the
@@ -42,7 +46,7 @@ def down(x: float, decimals: int = 4) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--preset", default="smoke", help="smoke (~1 min), laptop, paper")
+    parser.add_argument("--preset", default="smoke", help="smoke, demo, laptop, paper")
     parser.add_argument("--out", required=True, help="run folder (created, or resumed)")
     parser.add_argument("--backend", default="process", help="serial, process, dask or ray")
     parser.add_argument("--workers", type=int, default=0, help="worker processes (0: all cores)")
@@ -109,7 +113,10 @@ def main(argv: list[str] | None = None) -> int:
             "with the bound)"
         )
         priors = ", ".join(f"{c:.3f}" for c in result.prior_test_costs)
-        print(f"  each prior policy: {priors}; untrained z = 0: {result.initial_test_cost:.3f}")
+        print(
+            f"  each prior policy: {priors}; the latent prior's mean z = 0: "
+            f"{result.initial_test_cost:.3f}"
+        )
 
     rate = result.rollouts_per_s
     print(

@@ -89,10 +89,10 @@ def test_the_gripper_starts_in_free_space_and_descends(scene):
     tallest = mugs.mug(int(np.argmax([mugs.mug_params(i).height for i in range(50)])))
     assert tallest.top_height < s.start_height - 0.03
     scene.place_object("tall", tallest, 0.5, 0.0, 0.0)
-    # a grasp centred on the rim: both fingers land on it; the descent stops, then it fails
+    # a grasp that puts one finger right on the rim: the descent stops there
     p = mugs.mug_params(tallest.info["index"])
     r = p.rim_radius - p.wall / 2
-    outcome = scene.execute(Grasp(0.5, r, 0.02, 0.0), tallest.top_height)
+    outcome = scene.execute(Grasp(0.5 + r + 0.04, 0.0, 0.02, 0.0), tallest.top_height)
     assert outcome.guarded_stop
     assert outcome.grasp_height > tallest.top_height - 0.01
 
@@ -191,7 +191,8 @@ def test_rollouts_are_deterministic_across_history_and_processes(task):
 
 def test_evaluate_on_worker_processes_equals_serial(task):
     """Determinism across workers: the pipeline's process pool gives the serial costs."""
-    from pac_certify.executors import RegisteredTask, make_executor
+    from pac_certify.executors import make_executor
+    from simulators import RegisteredTask
 
     envs = [task.sample_real(np.random.default_rng([9, i])) for i in range(4)]
     zs = np.random.default_rng(3).standard_normal((2, LATENT_DIM))

@@ -1,15 +1,12 @@
 """The scripted grasp planner whose demonstrations taught the grasp network (cylinders only).
 
 It sees what a perception system cannot: the cylinder's true centre, radii and height. From them
-it proposes the two grasps a parallel gripper can make of a tube from above, at random where
-there is freedom (the spread the network's latent z learns to represent):
-
-- **rim pinch** (always, when the hole fits a finger): the wall between the fingers at an angle
-  φ ~ U[−π, π) around the axis, the inner finger's pad 4–14 mm inside the inner wall (the hand
-  opens fully, 8 cm), closing along the radius, fingertips 1.2–3 cm below the rim;
-- **body grasp** (when the tube fits the open hand with 1 cm to spare, 30 % of the time): both
-  fingers outside, centred on the axis (± 2 mm), any closing direction, fingertips 1.5–4 cm below
-  the top.
+it proposes the grasp a parallel gripper can make of any tube from above, at random where there
+is freedom (the spread the network's latent z learns to represent): a **rim pinch**, the wall
+between the fingers at an angle φ ~ U[−π, π) around the axis, the inner finger's pad 4–14 mm
+inside the inner wall (the hand opens fully, 8 cm), closing along the radius, fingertips 1.2–3 cm
+below the rim. (A grasp around the whole tube works only for the narrower ones; the planner does
+not demonstrate it.)
 
 ``demonstration_set`` renders the depth images the network is trained on (with the task's own
 camera and scene) next to each image's planner grasps. Nothing here knows about mugs.
@@ -25,7 +22,7 @@ import numpy as np
 
 from .camera import DepthCamera
 from .robot import FINGER_OPEN
-from .shapes import GRIPPER_OPENING, hollow_cylinder, sample_cylinder_dims
+from .shapes import hollow_cylinder, sample_cylinder_dims
 
 __all__ = ["DemonstrationSet", "demonstration_set", "planner_grasps"]
 
@@ -40,20 +37,16 @@ def planner_grasps(
     k: int,
 ) -> np.ndarray:
     """``k`` planner grasps (x, y, fingertip height, yaw) of a cylinder standing at (x, y)."""
-    r_in, r_out, height = dims["inner_radius"], dims["outer_radius"], dims["height"]
-    body_fits = 2.0 * r_out <= GRIPPER_OPENING - 0.01
+    r_in, height = dims["inner_radius"], dims["height"]
+    if r_in < MIN_HOLE:
+        raise ValueError(f"the planner needs a hole a finger fits (inner radius >= {MIN_HOLE})")
     out = np.empty((k, 4))
     for i in range(k):
-        if (body_fits and rng.random() < 0.3) or r_in < MIN_HOLE:
-            dx, dy = rng.normal(0.0, 0.002, 2)
-            depth = rng.uniform(0.015, min(0.04, height - 0.01))
-            out[i] = (x + dx, y + dy, height - depth, rng.uniform(-math.pi / 2, math.pi / 2))
-        else:
-            phi = rng.uniform(-math.pi, math.pi)
-            inside = rng.uniform(0.004, 0.014)
-            rho = r_in - inside + FINGER_OPEN  # grasp centre = inner pad + half the opening
-            depth = rng.uniform(0.012, min(0.03, height - 0.01))
-            out[i] = (x + rho * math.cos(phi), y + rho * math.sin(phi), height - depth, phi)
+        phi = rng.uniform(-math.pi, math.pi)
+        inside = rng.uniform(0.004, 0.014)
+        rho = r_in - inside + FINGER_OPEN  # grasp centre = inner pad + half the opening
+        depth = rng.uniform(0.012, min(0.03, height - 0.01))
+        out[i] = (x + rho * math.cos(phi), y + rho * math.sin(phi), height - depth, phi)
     return out
 
 

@@ -60,6 +60,7 @@ __all__ = ["EpisodeSettings", "Grasp", "GraspOutcome", "GraspScene"]
 
 GRAVITY = 9.81
 TABLE_FRICTION = 0.5
+TABLE_HALF_EXTENTS = (0.45, 0.45, 0.01)  # the visual table top; it collides as a plane
 SHAPE_CACHE_SIZE = 256
 
 
@@ -152,8 +153,12 @@ class GraspScene:
         )
         pb.setGravity(0.0, 0.0, -GRAVITY, **c)
         plane = pb.createCollisionShape(pb.GEOM_PLANE, **c)
-        visual = pb.createVisualShape(
-            pb.GEOM_BOX, halfExtents=[0.45, 0.45, 0.001], rgbaColor=[0.6, 0.5, 0.4, 1.0], **c
+        visual = pb.createVisualShape(  # what the camera sees: a 90 × 90 cm table top at z = 0
+            pb.GEOM_BOX,
+            halfExtents=TABLE_HALF_EXTENTS,
+            visualFramePosition=[TABLE_HALF_EXTENTS[0], 0.0, -TABLE_HALF_EXTENTS[2]],
+            rgbaColor=[0.6, 0.5, 0.4, 1.0],
+            **c,
         )
         self.table = pb.createMultiBody(0.0, plane, visual, [0.0, 0.0, 0.0], **c)
         pb.changeDynamics(self.table, -1, lateralFriction=TABLE_FRICTION, **c)
