@@ -15,7 +15,7 @@
 Deterministic: one seed, a fixed order of every operation, numpy float32 on one BLAS thread (the
 script re-executes itself with ``OPENBLAS_NUM_THREADS=1`` etc. if they are not set), no
 framework. The same numpy and PyBullet on the same kind of CPU give the same bytes. The whole run
-takes ~1-2 minutes on one core.
+takes ~5 minutes of CPU on one core.
 """
 
 from __future__ import annotations
@@ -56,12 +56,12 @@ class TrainingConfig:
     """Everything that determines the shipped weights (with numpy's and PyBullet's versions)."""
 
     seed: int = 20_240_611
-    n_images: int = 1000
+    n_images: int = 800
     per_image: int = 8
-    epochs: int = 30
+    epochs: int = 100
     batch: int = 32
-    learning_rate: float = 1e-3
-    beta: float = 1.0
+    learning_rate: float = 2e-3
+    beta: float = 0.25
     recon_sigma: float = 0.05
 
 
