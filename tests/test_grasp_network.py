@@ -51,11 +51,11 @@ def _gaussian_cost(task, mean, std, envs, seed):
 
 @pytest.fixture(scope="module")
 def es_prior(task):
-    """ES (algorithm A) on 8 cylinders from the latent prior N(0, I), as the presets run it."""
+    """ES (algorithm A) on 8 cylinders from z = 0 with the presets' ES settings."""
+    from simulators.grasp.presets import ES_SETTINGS
+
     train = [task.sample_generated(np.random.default_rng([20, i])) for i in range(8)]
-    config = ESConfig(
-        iterations=4, pairs=3, sigma=1.0, learning_rate=0.3, std_learning_rate=0.1, min_sigma=0.05
-    )
+    config = ESConfig(iterations=4, pairs=3, **ES_SETTINGS)
     res = train_es(task.evaluate, train, task.initial_params(), seed=0, config=config)
     return np.asarray(res.mean), np.asarray(res.std)
 

@@ -261,7 +261,7 @@ def test_presets_use_schema_keys_and_the_requested_sizes(task):
     for name in presets:
         config = resolve_config({"task": "grasp", "preset": name}, presets=presets)
         assert config.get("prior.policy") == "gaussian", name
-        assert config.get("es.sigma") == 1.0  # ES starts from the latent prior N(0, I)
+        assert config.get("es.sigma") == 0.3  # ES starts at the latent prior's mean
         total = config.get("certify.delta") + config.get("certify.delta_prime")
         assert total == pytest.approx(0.05 if name == "smoke" else 0.01), name
     assert presets["laptop"]["real"]["n_envs"] == 500

@@ -3,8 +3,10 @@
 All use Gaussian prior policies (``prior.policy = "gaussian"``), as the paper does (§V-B): prior
 policy i is the ES search distribution N(μ_i, diag σ_i²) over the network's latent z trained on
 cylinder dataset Ŝ_i, the posterior a mixture of them, certified with the sampled bound at
-δ + δ′ (``pac_certify.gaussian_prior``). ES starts from N(0, I) (``es.sigma = 1``, μ = 0): the
-untrained latent prior, the distribution the network was trained to decode.
+δ + δ′ (``pac_certify.gaussian_prior``). ES starts at the latent prior's mean μ = 0 with
+σ = 0.3: with the shipped network, draws from the whole latent prior N(0, I) fail on ~80 % of
+cylinders while z = 0 fails on ~60 % (the decoder is most accurate near the prior's centre), so
+the search starts concentrated there.
 
 Rollouts per run ≈ ES          m · (iterations · (2·pairs + 1) + 1) · l
                  + baseline ES the same again (its datasets are l real mugs)
@@ -18,7 +20,8 @@ Measured wall times and bounds are in the README (grasp section).
 
 from __future__ import annotations
 
-_ES = {"sigma": 1.0, "std_learning_rate": 0.1, "min_sigma": 0.05, "learning_rate": 0.3}
+ES_SETTINGS = {"sigma": 0.3, "std_learning_rate": 0.1, "min_sigma": 0.05, "learning_rate": 0.3}
+_ES = ES_SETTINGS
 _GAUSSIAN = {"policy": "gaussian", "draws": 1}
 
 # smoke (CI): ES 2·(3·5+1)·5 = 160, baseline 160, prior draws 2·40 = 80, posterior 3·20 + 3·10,
