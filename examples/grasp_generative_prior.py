@@ -23,15 +23,11 @@ renders certificate.html / .md). Re-running the same command resumes an interrup
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from decimal import ROUND_CEILING, ROUND_FLOOR, Decimal
 
-from pac_certify.config import resolve_config
-from pac_certify.executors import make_executor
-from pac_certify.pipeline import run_pipeline
-from pac_certify.store import RunStore
-from simulators import RegisteredTask
+import simulators
+from pac_certify import experiment_config, run_experiment
 
 
 def up(x: float, decimals: int = 4) -> str:
@@ -48,36 +44,18 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--preset", default="smoke", help="smoke, demo, laptop, paper")
     parser.add_argument("--out", required=True, help="run folder (created, or resumed)")
-    parser.add_argument("--backend", default="process", help="serial, process, dask or ray")
+    parser.add_argument("--backend", default="process", help="serial, process or dask")
     parser.add_argument("--workers", type=int, default=0, help="worker processes (0: all cores)")
     args = parser.parse_args(argv)
 
-    import simulators
-
-    with simulators.make("grasp") as task:  # fails here, naming the extra, without pybullet
-        presets = task.presets()
-    config = resolve_config(
-        {"task": "grasp", "preset": args.preset},
-        presets=presets,
-        overrides={"execution": {"backend": args.backend, "workers": args.workers}},
+    config = experiment_config(
+        "grasp",
+        preset=args.preset,
+        execution={"backend": args.backend, "workers": args.workers},
+        resolve=simulators.resolve_task,
     )
     start = time.perf_counter()
-    with (
-        RunStore(
-            args.out,
-            config_hash=config.hash,
-            identity=config.identity(),
-            config_toml=config.to_toml(),
-        ) as store,
-        make_executor(args.backend, workers=args.workers) as executor,
-    ):
-        result = run_pipeline(
-            config,
-            task_factory=RegisteredTask.of("grasp", config["task_params"]),
-            executor=executor,
-            store=store,
-            log=lambda message: print(f"  {message}", file=sys.stderr),
-        )
+    result = run_experiment(config, args.out, resolve=simulators.resolve_task)
     elapsed = time.perf_counter() - start
 
     cert = result.certificate
@@ -94,6 +72,8 @@ def main(argv: list[str] | None = None) -> int:
         f"empirical cost {cert.emp_cost:.4f} (estimated), KL(q‖q0) = {cert.kl:.4f}"
     )
     print(f"  posterior weights q = [{', '.join(f'{w:.3f}' for w in cert.q)}]")
+    network = cert.provenance.get("task_fingerprint", {}).get("grasp_network_sha256", "?")
+    print(f"  grasp network weights sha256 {network}")
 
     base = cert.comparisons.get("data_splitting")
     if base:

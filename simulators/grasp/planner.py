@@ -52,10 +52,12 @@ def planner_grasps(
 
 @dataclass(frozen=True)
 class DemonstrationSet:
-    """Images (n, 128, 128) float32 and each image's planner grasps (n, k, 4)."""
+    """Images (n, 128, 128) float32, each image's planner grasps (n, k, 4) and the true centres
+    (n, 2) of the cylinders (privileged: only the training-time encoder sees them)."""
 
     images: np.ndarray
     grasps: np.ndarray
+    centres: np.ndarray
 
 
 def demonstration_set(
@@ -73,6 +75,7 @@ def demonstration_set(
     scene = GraspScene(camera)
     images = np.empty((n_images, camera.resolution, camera.resolution), dtype=np.float32)
     grasps = np.empty((n_images, k, 4))
+    centres = np.empty((n_images, 2))
     try:
         for i in range(n_images):
             dims = sample_cylinder_dims(rng, **generator)
@@ -80,6 +83,7 @@ def demonstration_set(
             scene.place_object(f"demo{i}", hollow_cylinder(**dims), x, y, yaw)
             images[i] = camera.normalise(scene.render_depth())
             grasps[i] = planner_grasps(rng, dims, x, y, k)
+            centres[i] = (x, y)
     finally:
         scene.close()
-    return DemonstrationSet(images, grasps)
+    return DemonstrationSet(images, grasps, centres)

@@ -7,8 +7,11 @@
    is trained on (image, grasp) pairs: the encoder q(z | image encoding, grasp) gives (μ, log σ²)
    of z ∈ R¹⁰, the decoder (``network``) maps (image encoding, z) back to the grasp; the loss is
    the squared error over 2·``recon_sigma``² plus ``beta`` · KL(q ‖ N(0, I)), minimised with Adam.
-   The CNN, the encoder and the decoder are trained together; only the CNN and the decoder are
-   kept.
+   The encoder (used in training only) sees the grasp in the cylinder's frame (relative to its
+   true centre, privileged information like the planner's): z then codes *which* grasp of the
+   object (angle, depth, …) and the decoder has to find the object in the image, so one z means
+   the same grasp on every object. The CNN, the encoder and the decoder are trained together;
+   only the CNN and the decoder are kept.
 3. The weights are written as an ``.npz`` with deterministic bytes (``pac_certify.store.npz_bytes``)
    and their SHA-256 printed; ``--check`` compares with the shipped file.
 
@@ -36,6 +39,7 @@ from .envs import POSE_RANGES  # noqa: E402
 from .network import (  # noqa: E402
     FORMAT,
     LATENT_DIM,
+    UNIT,
     WEIGHTS_FILE,
     GraspNetwork,
     grasp_target,
@@ -61,7 +65,7 @@ class TrainingConfig:
     epochs: int = 100
     batch: int = 32
     learning_rate: float = 2e-3
-    beta: float = 0.25
+    beta: float = 0.5
     recon_sigma: float = 0.05
 
 
@@ -117,16 +121,18 @@ def _conv_backward(cols, w, grad_out, x_shape, stride, pad):
     return dw, db, dxp[:, pad : pad + x_shape[1], pad : pad + x_shape[2], :]
 
 
-def _step(w, images, targets, rng, cfg: TrainingConfig, camera) -> tuple[dict, float]:
-    """Loss and gradients of one batch of images (B) with their grasps (B, K, 5)."""
+def _step(w, images, targets, relative, rng, cfg: TrainingConfig, camera) -> tuple[dict, float]:
+    """Loss and gradients of one batch of images (B) with their grasps (B, K, 5), the decoder's
+    targets, and the same grasps in the object's frame (B, K, 5), the encoder's input."""
     b, k = targets.shape[:2]
     fwd = layers.encode(w, height_map(images, camera))
     enc = np.repeat(fwd["encoding"], k, axis=0)
     t = targets.reshape(b * k, 5)
+    t_rel = relative.reshape(b * k, 5)
     m = np.float32(b * k)
     enc_p = [(w[f"enc{i}_w"], w[f"enc{i}_b"]) for i in (1, 2, 3)]
     dec_p = [(w[f"dec{i}_w"], w[f"dec{i}_b"]) for i in (1, 2, 3)]
-    q_outs = layers.mlp(enc_p, np.concatenate([enc, t], axis=1))
+    q_outs = layers.mlp(enc_p, np.concatenate([enc, t_rel], axis=1))
     mu, logvar = q_outs[-1][:, :LATENT_DIM], q_outs[-1][:, LATENT_DIM:]
     std = np.exp(np.float32(0.5) * logvar)
     eps = rng.standard_normal(mu.shape).astype(np.float32)
@@ -170,13 +176,19 @@ def _step(w, images, targets, rng, cfg: TrainingConfig, camera) -> tuple[dict, f
     return grads, loss
 
 
-def train_weights(images, grasps, cfg: TrainingConfig, camera, log=print) -> dict[str, np.ndarray]:
-    """Train the cVAE on (images (n, 128, 128), grasps (n, K, 4)); return the network's weights."""
+def train_weights(
+    images, grasps, centres, cfg: TrainingConfig, camera, log=print
+) -> dict[str, np.ndarray]:
+    """Train the cVAE on images (n, 128, 128), grasps (n, K, 4) and the objects' true centres
+    (n, 2); return the network's weights."""
     rng = np.random.default_rng([cfg.seed, 1])
     w = _init(rng)
     targets = np.stack(
         [np.stack([grasp_target(*g, camera) for g in per]) for per in grasps]
     ).astype(np.float32)
+    relative = targets.copy()
+    offset = (centres - np.array([camera.center_x, camera.center_y])) / UNIT
+    relative[:, :, :2] -= offset[:, None, :].astype(np.float32)
     adam_m = {k: np.zeros_like(v) for k, v in w.items()}
     adam_v = {k: np.zeros_like(v) for k, v in w.items()}
     b1, b2, eps, t = np.float32(0.9), np.float32(0.999), np.float32(1e-8), 0
@@ -187,7 +199,7 @@ def train_weights(images, grasps, cfg: TrainingConfig, camera, log=print) -> dic
         total = 0.0
         for start in range(0, n, cfg.batch):
             idx = np.sort(order[start : start + cfg.batch])
-            grads, loss = _step(w, images[idx], targets[idx], rng, cfg, camera)
+            grads, loss = _step(w, images[idx], targets[idx], relative[idx], rng, cfg, camera)
             total += loss * len(idx)
             t += 1
             for name in sorted(w):
@@ -211,7 +223,7 @@ def train(cfg: TrainingConfig = TrainingConfig(), log=print) -> bytes:
         cfg.seed, cfg.n_images, cfg.per_image, GENERATOR_DEFAULTS, POSE_RANGES, camera
     )
     log(f"{cfg.n_images} demonstration images in {time.process_time() - t0:.1f} s CPU")
-    weights = train_weights(demos.images, demos.grasps, cfg, camera, log)
+    weights = train_weights(demos.images, demos.grasps, demos.centres, cfg, camera, log)
     meta = {"format": np.array(FORMAT), "training": np.array(repr(asdict(cfg)))}
     data = npz_bytes({**weights, **meta})
     GraspNetwork.from_bytes(data)  # the file loads as the network
