@@ -4,6 +4,7 @@ Bullet, the policy against an independent forward pass, compiled against interpr
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import subprocess
@@ -602,3 +603,32 @@ def test_warm_start_is_the_shipped_base_network_trained_on_generated_envs_only(m
     assert drawn == [15, 15]
     assert theta.shape == (N_PARAMS,)
     assert record["history"][0]["states"] >= 2
+
+
+def test_reduced_base_recipe_is_reproducible_bit_for_bit(tmp_path):
+    from simulators.drone import imitation
+    from simulators.drone.train_base import BASE_CONFIG, write_base
+
+    # the shipped recipe's settings, with far fewer environments, rounds and epochs
+    reduced = {**BASE_CONFIG, "envs_per_round": 3, "rounds": 2, "epochs": 2, "validation_envs": 3}
+    config = imitation.ImitationConfig(n_obstacles=30, **reduced)
+    runs = [imitation.train_base_network(config, log=lambda m: None) for _ in range(2)]
+    (theta, record), (again, record_again) = runs
+    assert np.array_equal(theta, again)
+    assert record == record_again
+    digests = [write_base(t, config, r, tmp_path / f"base{i}.npz") for i, (t, r) in enumerate(runs)]
+    assert digests[0] == digests[1]
+    # the kept network is the one of the lowest validation cost (on D_gen), the filter included
+    assert record["selected"] == "filter" or record["selected"].startswith("round ")
+    assert record["validation_cost"] <= min(row["validation_cost"] for row in record["history"])
+    # the cosine schedule takes other steps than the constant rate
+    constant = imitation.ImitationConfig(n_obstacles=30, **{**reduced, "lr_schedule": "constant"})
+    other, _ = imitation.train_base_network(
+        dataclasses.replace(constant, validation_envs=0), log=lambda m: None
+    )
+    plain, _ = imitation.train_base_network(
+        dataclasses.replace(config, validation_envs=0), log=lambda m: None
+    )
+    assert not np.array_equal(other, plain)
+    with pytest.raises(ValueError, match="lr_schedule"):
+        imitation.ImitationConfig(lr_schedule="linear")

@@ -39,15 +39,17 @@ __all__ = ["ImitationConfig", "label_states", "train_base_network"]
 
 
 TARGETS = ("set", "label")
+LR_SCHEDULES = ("constant", "cosine")
 
 
 @dataclass(frozen=True)
 class ImitationConfig:
     """The recipe of a base network (stored with it). ``envs_per_round`` environments of
     D_gen(``n_obstacles``) per DAgger round, ``epochs`` passes over the aggregated states per
-    round, Adam steps ``learning_rate`` on minibatches of ``batch``, softmax temperature
-    ``temperature`` (score units: metres of depth), ``target`` and ``validation_envs`` as in
-    the module docstring."""
+    round, Adam steps ``learning_rate`` on minibatches of ``batch`` (``lr_schedule =
+    "cosine"``: the step decays from ``learning_rate`` towards 0 along each round's epochs,
+    restarting every round), softmax temperature ``temperature`` (score units: metres of
+    depth), ``target`` and ``validation_envs`` as in the module docstring."""
 
     n_obstacles: int = 30
     seed: int = 0
@@ -59,10 +61,12 @@ class ImitationConfig:
     temperature: float = 20.0
     target: str = "set"
     validation_envs: int = 0
+    lr_schedule: str = "constant"
 
     def __post_init__(self) -> None:
-        if self.target not in TARGETS:
-            raise ValueError(f"target must be one of {TARGETS}, got {self.target!r}")
+        for name, choices in (("target", TARGETS), ("lr_schedule", LR_SCHEDULES)):
+            if getattr(self, name) not in choices:
+                raise ValueError(f"{name} must be one of {choices}, got {getattr(self, name)!r}")
 
 
 def _prim_to_index(prim: np.ndarray) -> np.ndarray:
@@ -234,6 +238,9 @@ def train_base_network(config: ImitationConfig, log=print) -> tuple[np.ndarray, 
             theta = _init(rng)
         x, fa, g = np.concatenate(xs), np.concatenate(fs), np.concatenate(goods)
         for epoch in range(config.epochs):
+            rate = config.learning_rate
+            if config.lr_schedule == "cosine":  # from the full rate down, again every round
+                rate *= 0.5 * (1.0 + math.cos(math.pi * epoch / config.epochs))
             order = rng.permutation(len(x))
             for start in range(0, len(x), config.batch):
                 b = order[start : start + config.batch]
@@ -244,7 +251,7 @@ def train_base_network(config: ImitationConfig, log=print) -> tuple[np.ndarray, 
                 adam_m = 0.9 * adam_m + 0.1 * grad
                 adam_v = 0.999 * adam_v + 0.001 * grad * grad
                 step = (adam_m / (1 - 0.9**t_adam)) / (np.sqrt(adam_v / (1 - 0.999**t_adam)) + 1e-8)
-                theta = theta - config.learning_rate * step
+                theta = theta - rate * step
             if best is not None:
                 held = _cost(theta, validation)
                 if held < best[0]:
