@@ -609,9 +609,10 @@ def test_reduced_base_recipe_is_reproducible_bit_for_bit(tmp_path):
     from simulators.drone import imitation
     from simulators.drone.train_base import BASE_CONFIG, write_base
 
-    # the shipped recipe's settings, with far fewer environments, rounds and epochs
+    # the shipped recipe's settings with far fewer environments, rounds and epochs, plus the
+    # options it does not use (early stopping on D_gen, the cosine schedule)
     reduced = {**BASE_CONFIG, "envs_per_round": 3, "rounds": 2, "epochs": 2, "validation_envs": 3}
-    config = imitation.ImitationConfig(n_obstacles=30, **reduced)
+    config = imitation.ImitationConfig(n_obstacles=30, **reduced, lr_schedule="cosine")
     runs = [imitation.train_base_network(config, log=lambda m: None) for _ in range(2)]
     (theta, record), (again, record_again) = runs
     assert np.array_equal(theta, again)
@@ -622,10 +623,8 @@ def test_reduced_base_recipe_is_reproducible_bit_for_bit(tmp_path):
     assert record["selected"] == "filter" or record["selected"].startswith("round ")
     assert record["validation_cost"] <= min(row["validation_cost"] for row in record["history"])
     # the cosine schedule takes other steps than the constant rate
-    constant = imitation.ImitationConfig(n_obstacles=30, **{**reduced, "lr_schedule": "constant"})
-    other, _ = imitation.train_base_network(
-        dataclasses.replace(constant, validation_envs=0), log=lambda m: None
-    )
+    constant = dataclasses.replace(config, lr_schedule="constant", validation_envs=0)
+    other, _ = imitation.train_base_network(constant, log=lambda m: None)
     plain, _ = imitation.train_base_network(
         dataclasses.replace(config, validation_envs=0), log=lambda m: None
     )
