@@ -13,7 +13,7 @@ From the base network ES takes σ = 0.001 and Adam steps 0.001 (floor σ ≥ 0.0
 prior stays a small correction to it (with the original's σ₀ = 2 every perturbed policy is a
 random one), and A returns the ES mean with the lowest loss on all l environments of Ŝ_i, the
 warm start included (``es.select = "best"``, recorded in the certificate). Measured on the
-demo's 500 held-out envs (m = 8, l = 16, 10 iterations; the base network alone: 0.2372): mean
+demo's 500 held-out envs (m = 8, l = 16, 10 iterations; the former base network alone: 0.2372): mean
 held-out cost of the 8 priors 0.280 with σ = Adam steps = 0.01 (ES moves weights by ≈ 0.1 in
 10 steps and overfits the 16 envs), 0.227 with steps 0.003, 0.219 with σ = steps = 0.001.
 """

@@ -29,7 +29,15 @@ __all__ = ["BASE_CONFIG", "SWEEP_N_O", "main", "write_base"]
 #: the generator sweep of paper §V-A (Fig. 3): a base network is shipped for each
 SWEEP_N_O = (10, 15, 20, 23, 25, 30)
 #: the recipe of the shipped weights (one per N_O; the same settings for every N_O)
-BASE_CONFIG = {"envs_per_round": 150, "rounds": 3, "epochs": 15, "seed": 0}
+BASE_CONFIG = {
+    "envs_per_round": 160,
+    "rounds": 5,
+    "epochs": 15,
+    "learning_rate": 0.003,
+    "lr_schedule": "cosine",
+    "validation_envs": 300,
+    "seed": 0,
+}
 
 
 def write_base(theta: np.ndarray, config: ImitationConfig, record: dict, path: Path) -> str:
