@@ -609,10 +609,11 @@ def test_reduced_base_recipe_is_reproducible_bit_for_bit(tmp_path):
     from simulators.drone import imitation
     from simulators.drone.train_base import BASE_CONFIG, write_base
 
-    # the shipped recipe's settings with far fewer environments, rounds and epochs, plus the
-    # options it does not use (early stopping on D_gen, the cosine schedule)
+    # the shipped recipe's settings (cosine schedule, early stopping on D_gen validation envs)
+    # with far fewer environments, rounds and epochs
     reduced = {**BASE_CONFIG, "envs_per_round": 3, "rounds": 2, "epochs": 2, "validation_envs": 3}
-    config = imitation.ImitationConfig(n_obstacles=30, **reduced, lr_schedule="cosine")
+    config = imitation.ImitationConfig(n_obstacles=30, **reduced)
+    assert config.lr_schedule == "cosine"
     runs = [imitation.train_base_network(config, log=lambda m: None) for _ in range(2)]
     (theta, record), (again, record_again) = runs
     assert np.array_equal(theta, again)
