@@ -290,7 +290,7 @@ def test_floor_cull_changes_no_pixel():
     cam, uv, poly = (
         np.empty((render._MAX_VERTS, 3)),
         np.empty((render._MAX_VERTS, 2)),
-        np.empty((4, 4)),
+        np.empty(render._POLY_SHAPE),
     )
     for i in range(4):
         scene = build_scenes(

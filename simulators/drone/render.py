@@ -51,6 +51,8 @@ _RX, _RY, _RZ = (np.ascontiguousarray(RAYS[:, :, k]) for k in range(3))
 assert (RAYS != 0.0).all()  # no division by zero in _tunnel_image (a fact of the camera)
 _FRAME = np.ascontiguousarray(np.stack([CAMERA.forward, CAMERA.right, CAMERA.up]))
 _TAN = CAMERA.tan_half_fov
+#: row i's image coordinate v (the samples of row i)
+_ROW_V = np.ascontiguousarray(CAMERA.v)
 _Y0, _Y1 = TUNNEL_Y
 #: surface ids in the winner image: -1 sky, 0 floor, 1 ceiling, 2 left wall, 3 right wall,
 #: 4 + k the k-th cylinder of the environment
@@ -153,6 +155,57 @@ def _project_mesh(eye, verts, tris, v0, v1, f0, f1, cam, uv) -> tuple[float, flo
     return umin, umax, vmin, vmax
 
 
+#: the ``poly`` scratch: u and v (rows) of the clipped triangle's vertices (columns)
+_U, _V = 0, 1
+_POLY_SHAPE = (2, 4)
+
+
+@njit
+def _row_span(poly, m, v) -> tuple[float, float]:
+    """Row v's crossing (lo, hi) of the convex polygon whose m vertices are poly[_U, :m] (u)
+    and poly[_V, :m] (v): the u of every edge the row meets (both ends of an edge lying on the
+    row); lo > hi if it meets none."""
+    lo, hi = math.inf, -math.inf
+    for a in range(m):
+        b = a + 1 if a + 1 < m else 0
+        va, vb = poly[_V, a], poly[_V, b]
+        if (va - v) * (vb - v) <= 0.0:
+            if va == vb:
+                lo = min(lo, poly[_U, a], poly[_U, b])
+                hi = max(hi, poly[_U, a], poly[_U, b])
+            else:
+                u = poly[_U, a] + (v - va) * (poly[_U, b] - poly[_U, a]) / (vb - va)
+                lo, hi = min(lo, u), max(hi, u)
+    return lo, hi
+
+
+@njit
+def _rows_over_floor(poly, m, lx, ly, lz, keep, r0, r1) -> tuple[int, int]:
+    """Rows r0..r1 narrowed to those the polygon's part where g ≤ ``keep`` projects onto
+    (``_rasterize_cylinder``; g = l·d is linear in the image point: the ray is
+    d = forward + tan·u·right + tan·v·up); empty (r0 > r1) if it has no such part."""
+    g0 = lx * _FRAME[0, 0] + ly * _FRAME[0, 1] + lz * _FRAME[0, 2]
+    gu = _TAN * (lx * _FRAME[1, 0] + ly * _FRAME[1, 1] + lz * _FRAME[1, 2])
+    gv = _TAN * (lx * _FRAME[2, 0] + ly * _FRAME[2, 1] + lz * _FRAME[2, 2])
+    lo, hi, scale = math.inf, -math.inf, 1.0
+    for a in range(m):
+        b = a + 1 if a + 1 < m else 0
+        ga = g0 + gu * poly[_U, a] + gv * poly[_V, a] - keep
+        gb = g0 + gu * poly[_U, b] + gv * poly[_V, b] - keep
+        if ga <= 0.0:
+            lo, hi = min(lo, poly[_V, a]), max(hi, poly[_V, a])
+        if (ga < 0.0 < gb) or (gb < 0.0 < ga):
+            w = poly[_V, a] + ga / (ga - gb) * (poly[_V, b] - poly[_V, a])
+            lo, hi = min(lo, w), max(hi, w)
+        scale = max(scale, abs(poly[_U, a]), abs(poly[_V, a]))
+    if lo > hi:
+        return r0, r0 - 1
+    n = _ROW_V.shape[0]
+    eps = 1e-9 * (1.0 + scale)  # far above the rounding of g and of the crossings
+    r0 = max(r0, math.ceil((1.0 - hi - eps) * (n / 2.0) - 1.0))
+    return r0, min(r1, math.floor((1.0 - lo + eps) * (n / 2.0) - 1.0))
+
+
 @njit(error_model="numpy")
 def _rasterize_cylinder(
     eye, tris, planes, v0, f0, f1, i0, i1, j0, j1, cam, uv, poly, out, winner, surface, floor_cull
@@ -162,16 +215,24 @@ def _rasterize_cylinder(
     A front triangle (the eye strictly outside its plane; back faces are culled, as
     TinyRenderer culls them) is clipped at the near plane, projected, and drawn over the pixel
     samples inside it (row by row: the samples between the row's two crossings of the convex
-    polygon, both ends included), at the depth of its plane along each pixel's ray; a pixel
-    keeps the nearest depth it is given (``out``, with ``surface`` into ``winner``). ``cam``
-    and ``uv`` are the vertices' camera coordinates and image points (``_project_mesh``).
+    polygon, ``_row_span``, both ends included), at the depth of its plane along each pixel's
+    ray; a pixel keeps the nearest depth it is given (``out``, with ``surface`` into
+    ``winner``). ``cam`` and ``uv`` are the vertices' camera coordinates and image points
+    (``_project_mesh``); ``poly`` (``_POLY_SHAPE``) is scratch.
+
+    The span is found without a division: each edge's crossing is also computed with its
+    slope du/dv (not the same bits) widened by a margin far above the difference, and where
+    the samples the widened crossings bound are the same at both ends of the margin — at all
+    but a sample within ~1e-9 of an edge — they are the span's; elsewhere ``_row_span`` says.
+    Rows without a sample are skipped as soon as that is known.
 
     With ``floor_cull`` (the eye and the mesh well inside the floor's extent, the eye above
-    it by more than the near plane can hide), a row's span whose pixels all see the plane
-    below the floor by a clear margin is skipped: the floor, drawn first, is nearer there, so
-    nothing would be written. Along a row the ray is linear in the column, so is
-    g = ez·(n·d) + num·d_z (> 0 exactly where the plane's point is below z = 0, as den < 0),
-    and g at both ends of the span bounds it.
+    it by more than the near plane can hide), pixels that see the triangle's plane below the
+    floor by a clear margin are not drawn: the floor, drawn first, is nearer there, so nothing
+    would be written. Along a ray the plane's point is below z = 0 exactly where
+    g = ez·(n·d) + num·d_z > 0 (as den < 0); g is linear in the pixel's ray, so the rows whose
+    part of the triangle has g ≤ 2·margin are found by clipping the polygon
+    (``_rows_over_floor``), and a row's span is skipped when g > margin at both its ends.
     """
     n = out.shape[0]
     half = n / 2.0
@@ -187,73 +248,92 @@ def _rasterize_cylinder(
             q = tris[f, (a + 1) % 3] - v0
             za, zb = cam[p, 2], cam[q, 2]
             if za >= NEAR:
-                poly[m, 0], poly[m, 1] = uv[p, 0], uv[p, 1]
+                poly[_U, m], poly[_V, m] = uv[p, 0], uv[p, 1]
                 m += 1
             if (za - NEAR) * (zb - NEAR) < 0.0:
                 s = (NEAR - za) / (zb - za)
                 x = cam[p, 0] + s * (cam[q, 0] - cam[p, 0])
                 y = cam[p, 1] + s * (cam[q, 1] - cam[p, 1])
-                poly[m, 0] = x / (NEAR * _TAN)
-                poly[m, 1] = y / (NEAR * _TAN)
+                poly[_U, m] = x / (NEAR * _TAN)
+                poly[_V, m] = y / (NEAR * _TAN)
                 m += 1
         if m < 3:
             continue
         umin, umax, vmin, vmax = math.inf, -math.inf, math.inf, -math.inf
+        top = bottom = 0
+        tiny = False
         for a in range(m):
-            umin, umax = min(umin, poly[a, 0]), max(umax, poly[a, 0])
-            vmin, vmax = min(vmin, poly[a, 1]), max(vmax, poly[a, 1])
-        # wholly left or right of the columns drawn (the row crossings below lie within
+            umin, umax = min(umin, poly[_U, a]), max(umax, poly[_U, a])
+            vmin, vmax = min(vmin, poly[_V, a]), max(vmax, poly[_V, a])
+            top = a if poly[_V, a] > poly[_V, top] else top
+            bottom = a if poly[_V, a] < poly[_V, bottom] else bottom
+            tiny = tiny or 0.0 < abs(poly[_V, a]) < 1e-150
+        # wholly left or right of the columns drawn (the row crossings lie within
         # [umin, umax] up to rounding, far less than the 1e-9 allowed)
         if (
             math.ceil((umin + 1.0) * half - 1e-9) > j1
             or math.floor((umax + 1.0) * half + 1e-9) < j0
         ):
             continue
-        # each edge's slope du/dv, and a margin far above the rounding of u computed with it
-        for a in range(m):
-            b = (a + 1) % m
-            dv = poly[b, 1] - poly[a, 1]
-            poly[a, 2] = (poly[b, 0] - poly[a, 0]) / dv if dv != 0.0 else 0.0
-            poly[a, 3] = 1e-9 * (1.0 + abs(poly[a, 0]) + abs(poly[b, 0]))
+        r0 = max(i0, math.ceil((1.0 - vmax) * half - 1.0))
+        r1 = min(i1, math.floor((1.0 - vmin) * half - 1.0))
         # g = lx·dx + ly·dy + lz·dz (see above) and a margin far above its rounding
         lx, ly, lz = eye[2] * nx, eye[2] * ny, eye[2] * nz + num
         g_margin = 1e-9 * (abs(lx) + abs(ly) + abs(lz)) * 4.0
-        r0 = max(i0, math.ceil((1.0 - vmax) * half - 1.0))
-        r1 = min(i1, math.floor((1.0 - vmin) * half - 1.0))
+        if floor_cull:
+            r0, r1 = _rows_over_floor(poly, m, lx, ly, lz, 2.0 * g_margin, r0, r1)
+        if r0 > r1:
+            continue
+        # the polygon's two chains from its top vertex down to its bottom one, the first
+        # forwards, the second backwards; where both are monotone in v, a row strictly
+        # inside an edge of each meets exactly those two
+        walk = not tiny and poly[_V, top] > poly[_V, bottom]
+        for step in (1, m - 1):
+            a = top
+            while walk and a != bottom:
+                b = (a + step) % m
+                walk = poly[_V, b] <= poly[_V, a]
+                a = b
+        a1 = a2 = top
+        b1, b2 = (top + 1) % m, (top + m - 1) % m
+        s1 = s2 = g1 = g2 = 0.0
+        fresh1 = fresh2 = False
         for i in range(r0, r1 + 1):
-            v = 1.0 - 2.0 * (i + 1.0) / n
-            # first the row's span widened by the margins, without a division: most rows of
-            # these long thin triangles hold no pixel sample, and then neither does the span
-            lo, hi = math.inf, -math.inf
-            for a in range(m):
-                b = (a + 1) % m
-                va, vb = poly[a, 1], poly[b, 1]
-                if (va - v) * (vb - v) <= 0.0:
-                    if va == vb:
-                        lo = min(lo, poly[a, 0], poly[b, 0])
-                        hi = max(hi, poly[a, 0], poly[b, 0])
-                    else:
-                        u = poly[a, 0] + (v - va) * poly[a, 2]
-                        lo, hi = min(lo, u - poly[a, 3]), max(hi, u + poly[a, 3])
-            if lo > hi or max(j0, math.ceil((lo + 1.0) * half)) > min(
-                j1, math.floor((hi + 1.0) * half)
-            ):
-                continue
-            lo, hi = math.inf, -math.inf  # the row's crossing of the convex polygon
-            for a in range(m):
-                b = (a + 1) % m
-                va, vb = poly[a, 1], poly[b, 1]
-                if (va - v) * (vb - v) <= 0.0:
-                    if va == vb:
-                        lo = min(lo, poly[a, 0], poly[b, 0])
-                        hi = max(hi, poly[a, 0], poly[b, 0])
-                    else:
-                        u = poly[a, 0] + (v - va) * (poly[b, 0] - poly[a, 0]) / (vb - va)
-                        lo, hi = min(lo, u), max(hi, u)
-            if lo > hi:
-                continue
-            cl = max(j0, math.ceil((lo + 1.0) * half))
-            ch = min(j1, math.floor((hi + 1.0) * half))
+            v = _ROW_V[i]
+            inside = walk
+            if walk:
+                while b1 != bottom and v <= poly[_V, b1]:
+                    a1, b1, fresh1 = b1, (b1 + 1) % m, False
+                while b2 != bottom and v <= poly[_V, b2]:
+                    a2, b2, fresh2 = b2, (b2 + m - 1) % m, False
+                inside = poly[_V, b1] < v < poly[_V, a1] and poly[_V, b2] < v < poly[_V, a2]
+            if inside:
+                if not fresh1:  # the edge's slope du/dv and a margin far above the rounding
+                    s1 = (poly[_U, b1] - poly[_U, a1]) / (poly[_V, b1] - poly[_V, a1])
+                    g1 = 1e-9 * (1.0 + abs(poly[_U, a1]) + abs(poly[_U, b1]))
+                    fresh1 = True
+                if not fresh2:
+                    s2 = (poly[_U, b2] - poly[_U, a2]) / (poly[_V, b2] - poly[_V, a2])
+                    g2 = 1e-9 * (1.0 + abs(poly[_U, a2]) + abs(poly[_U, b2]))
+                    fresh2 = True
+                u1 = poly[_U, a1] + (v - poly[_V, a1]) * s1
+                u2 = poly[_U, a2] + (v - poly[_V, a2]) * s2
+                # the span's ends lie in [lo_m, lo_p] and [hi_m, hi_p]
+                lo_m, lo_p = min(u1 - g1, u2 - g2), min(u1 + g1, u2 + g2)
+                hi_m, hi_p = max(u1 - g1, u2 - g2), max(u1 + g1, u2 + g2)
+                cl = max(j0, math.ceil((lo_m + 1.0) * half))
+                ch = min(j1, math.floor((hi_p + 1.0) * half))
+                if cl > ch:
+                    continue  # no sample even in the widened span
+                inside = math.ceil((lo_p + 1.0) * half) == math.ceil(
+                    (lo_m + 1.0) * half
+                ) and math.floor((hi_m + 1.0) * half) == math.floor((hi_p + 1.0) * half)
+            if not inside:  # on a vertex's row, near an edge, or not walked: exactly
+                lo, hi = _row_span(poly, m, v)
+                if lo > hi:
+                    continue
+                cl = max(j0, math.ceil((lo + 1.0) * half))
+                ch = min(j1, math.floor((hi + 1.0) * half))
             if floor_cull and cl <= ch:
                 g_lo = lx * _RX[i, cl] + ly * _RY[i, cl] + lz * _RZ[i, cl]
                 g_hi = lx * _RX[i, ch] + ly * _RY[i, ch] + lz * _RZ[i, ch]
@@ -305,9 +385,8 @@ def _draw_cylinder(
     )  # fmt: skip
 
 
-#: scratch sizes: vertices of a drawn cylinder mesh (at most one per support direction), and
-#: of a triangle clipped by the near plane (at most 4; u, v, slope, margin)
-_MAX_VERTS, _MAX_POLY = len(SUPPORT_DIRECTIONS), 4
+#: scratch size: vertices of a drawn cylinder mesh (at most one per support direction)
+_MAX_VERTS = len(SUPPORT_DIRECTIONS)
 
 
 @njit
@@ -318,7 +397,7 @@ def cylinder_depth(eye, c, face_start, planes, vert_start, verts, tris, out) -> 
     for i in range(n):
         for j in range(n):
             out[i, j] = math.inf
-    cam, uv, poly = np.empty((_MAX_VERTS, 3)), np.empty((_MAX_VERTS, 2)), np.empty((_MAX_POLY, 4))
+    cam, uv, poly = np.empty((_MAX_VERTS, 3)), np.empty((_MAX_VERTS, 2)), np.empty(_POLY_SHAPE)
     _draw_cylinder(
         eye, c, face_start, planes, vert_start, verts, tris, cam, uv, poly, out, winner, 0,
         False,
@@ -332,7 +411,7 @@ def render_depth(eye, c0, c1, face_start, planes, vert_start, verts, tris, out, 
     n = out.shape[0]
     # at most one of floor / ceiling and one wall can be in front of a ray
     _tunnel_image(eye[0], eye[1], eye[2], _RX, _RY, _RZ, out, winner)
-    cam, uv, poly = np.empty((_MAX_VERTS, 3)), np.empty((_MAX_VERTS, 2)), np.empty((_MAX_POLY, 4))
+    cam, uv, poly = np.empty((_MAX_VERTS, 3)), np.empty((_MAX_VERTS, 2)), np.empty(_POLY_SHAPE)
     for c in range(c0, c1):
         _draw_cylinder(
             eye, c, face_start, planes, vert_start, verts, tris, cam, uv, poly, out, winner,
