@@ -49,6 +49,7 @@ RAYS.setflags(write=False)
 #: the rays' components as separate (n, n) arrays (contiguous rows for the vectorised loops)
 _RX, _RY, _RZ = (np.ascontiguousarray(RAYS[:, :, k]) for k in range(3))
 assert (RAYS != 0.0).all()  # no division by zero in _tunnel_image (a fact of the camera)
+assert (_RZ == _RZ[:, :1]).all()  # rows share d_z: the camera's right is level
 _FRAME = np.ascontiguousarray(np.stack([CAMERA.forward, CAMERA.right, CAMERA.up]))
 _TAN = CAMERA.tan_half_fov
 #: row i's image coordinate v (the samples of row i)
@@ -90,13 +91,15 @@ def _tunnel_depth(kind, ex, ey, ez, dx, dy, dz) -> float:
 def _tunnel_image(ex, ey, ez, rx, ry, rz, out, winner) -> None:
     """``_tunnel_depth`` of every pixel at once (the same operations, written as selects so
     that the loop vectorises; no ray component is 0, so nothing divides by zero): the nearest
-    of the floor or ceiling and of the wall in front of each ray, inf and surface −1 if none."""
+    of the floor or ceiling and of the wall in front of each ray, inf and surface −1 if none.
+    A row's rays share their z component, so the floor or ceiling is divided for once a row."""
     n = rx.shape[0]
     for i in range(n):
+        dz = rz[i, 0]  # the same along the row (the camera's right has no z component)
+        down = dz < 0.0
+        t = ((0.0 if down else CEILING_Z) - ez) / dz
         for j in range(n):
-            dx, dy, dz = rx[i, j], ry[i, j], rz[i, j]
-            down = dz < 0.0
-            t = ((0.0 if down else CEILING_Z) - ez) / dz
+            dx, dy = rx[i, j], ry[i, j]
             x, y = ex + t * dx, ey + t * dy
             floor = (ez > 0.0) & (abs(x) <= FLOOR_HALF) & (abs(y) <= FLOOR_HALF)
             ceiling = (ez < CEILING_Z) & (dz > 0.0) & (abs(x) <= CEILING_HALF_X)
