@@ -12,6 +12,9 @@ side by side. Policies: θ = 0 (the DepthFilter alone: untrained, what ES starts
 warm start), the shipped base network of N_O = 30 (trained: the warm start; its episodes are
 longer) and that network perturbed by N(0, 0.01²) per weight (what ES evaluates).
 Environments: D (N_O = 23). Target (issue 10): ≥ 10,000 steps/s/core (analytic).
+The "kernel" rows time the compiled rollouts alone (``episode.run_rollouts`` on the packed
+scene built once); ``DroneTask.run`` also looks the environments up in its parse cache and
+packs them (``envs.build_scenes``) at every call, timed apart as "packing".
 """
 
 from __future__ import annotations
@@ -28,6 +31,8 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 import simulators  # noqa: E402
+from simulators.drone.envs import build_scenes  # noqa: E402
+from simulators.drone.episode import run_rollouts  # noqa: E402
 
 
 def timed(fn):
@@ -57,6 +62,7 @@ def main() -> None:
     _, _, parse_cpu = timed(lambda: [analytic.parse(e) for e in envs[2:]])
     for env in envs[:n_p]:  # the same parsed environments for the pybullet backend
         pybullet.parse(env)
+    scene, _, pack_cpu = timed(lambda: build_scenes([analytic.parse(e) for e in envs]))
     rows = {}
     for name, theta in pops.items():
         row = {}
@@ -72,6 +78,17 @@ def main() -> None:
                 "cpu_s": round(cpu, 3),
                 "wall_s": round(wall, 3),
             }
+        idx = np.arange(n_a)
+        out, wall, cpu = timed(lambda th=theta, i=idx: run_rollouts(th, 0 * i, i, scene))
+        steps = int(out["steps"])
+        row["kernel"] = {
+            "rollouts": n_a,
+            "steps_per_rollout": round(steps / n_a, 2),
+            "steps_per_s": round(steps / cpu, 1),
+            "rollouts_per_s": round(n_a / cpu, 1),
+            "cpu_s": round(cpu, 3),
+            "wall_s": round(wall, 3),
+        }
         same = np.array_equal(
             analytic.evaluate(theta, envs[:n_p]), pybullet.evaluate(theta, envs[:n_p])
         )
@@ -84,6 +101,7 @@ def main() -> None:
     report = {
         "load_average": os.getloadavg(),
         "parse_ms_per_env": round(1000 * parse_cpu / max(1, n_a - 2), 2),
+        "packing_cpu_s": round(pack_cpu, 3),
         "rollouts": rows,
         "target_steps_per_s": 10_000,
     }
@@ -92,12 +110,13 @@ def main() -> None:
         return
     print(f"load average {report['load_average'][0]:.2f} (numbers are upper bounds under load)")
     print(f"parsing an environment (20 drawn meshes): {report['parse_ms_per_env']} ms CPU")
+    print(f"packing {n_a} parsed environments (each analytic run): {pack_cpu:.3f} s CPU")
     print(
         f"{'policy':<10} {'backend':<9} {'rollouts':>8} {'steps/s':>9} {'rollouts/s':>11} "
         f"{'steps/rollout':>14} {'CPU s':>8} {'wall s':>8}"
     )
     for name, row in rows.items():
-        for backend in ("analytic", "pybullet"):
+        for backend in ("analytic", "kernel", "pybullet"):
             r = row[backend]
             print(
                 f"{name:<10} {backend:<9} {r['rollouts']:>8} {r['steps_per_s']:>9.0f} "
