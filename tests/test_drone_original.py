@@ -312,6 +312,79 @@ def test_floor_cull_changes_no_pixel():
             assert np.array_equal(winner, got_winner)
 
 
+def _reference_depth(scene, eye):
+    """Every front triangle drawn row by row over its whole bounding box, each row's span
+    from the exact edge crossings (u_a + (v − v_a)(u_b − u_a)/(v_b − v_a)), no culling: what
+    the kernel's division-free walk must reproduce bit for bit."""
+    from simulators.drone import render
+
+    n = IMAGE_SIZE
+    half = n / 2.0
+    out, winner = np.empty((n, n)), np.empty((n, n), np.int64)
+    render._tunnel_image(*eye, render._RX, render._RY, render._RZ, out, winner)
+    tan, near = CAMERA.tan_half_fov, 0.01
+    for c in range(scene.cyl_start[1]):
+        v0, v1 = scene.vert_start[c], scene.vert_start[c + 1]
+        rel = scene.verts[v0:v1] - eye
+        cam = [(r @ CAMERA.right, r @ CAMERA.up, r @ CAMERA.forward) for r in rel]
+        for f in range(scene.face_start[c], scene.face_start[c + 1]):
+            nx, ny, nz, d = scene.planes[f]
+            num = d - (nx * eye[0] + ny * eye[1] + nz * eye[2])
+            if not num < 0.0:
+                continue
+            poly = []
+            for a in range(3):
+                p, q = scene.tris[f, a] - v0, scene.tris[f, (a + 1) % 3] - v0
+                (xa, ya, za), (xb, yb, zb) = cam[p], cam[q]
+                if za >= near:
+                    poly.append((xa / (za * tan), ya / (za * tan)))
+                if (za - near) * (zb - near) < 0.0:
+                    s = (near - za) / (zb - za)
+                    poly.append(((xa + s * (xb - xa)) / (near * tan),
+                                 (ya + s * (yb - ya)) / (near * tan)))  # fmt: skip
+            for i in range(n):
+                v = 1.0 - 2.0 * (i + 1.0) / n
+                lo, hi = math.inf, -math.inf
+                for a in range(len(poly)):
+                    (ua, va), (ub, vb) = poly[a], poly[(a + 1) % len(poly)]
+                    if len(poly) >= 3 and (va - v) * (vb - v) <= 0.0:
+                        if va == vb:
+                            lo, hi = min(lo, ua, ub), max(hi, ua, ub)
+                        else:
+                            u = ua + (v - va) * (ub - ua) / (vb - va)
+                            lo, hi = min(lo, u), max(hi, u)
+                if lo > hi:
+                    continue
+                for j in range(max(0, math.ceil((lo + 1.0) * half)),
+                               min(n - 1, math.floor((hi + 1.0) * half)) + 1):  # fmt: skip
+                    den = nx * render._RX[i, j] + ny * render._RY[i, j] + nz * render._RZ[i, j]
+                    t = num / den if den < 0.0 else math.inf
+                    if t < out[i, j]:
+                        out[i, j], winner[i, j] = t, 4 + c
+    sky = out > FAR
+    out[sky], winner[sky] = SKY_DEPTH, -1
+    return out, winner
+
+
+def test_rasterizer_walk_equals_exact_rows():
+    """The kernel (rows found without a division, rows below the floor clipped off, image-space
+    culling) gives the bits of drawing every triangle row by row with exact crossings — eyes
+    on rollout heights, low over the floor, and grazing the meshes (near-plane clipping)."""
+    rng = np.random.default_rng(9)
+    for i in range(3):
+        scene = build_scenes(
+            [parse_environment(sample_environment(np.random.default_rng([9, i]), 30))]
+        )
+        eyes = [np.array([rng.uniform(-4, 4), rng.uniform(0, 12), h]) for h in (0.05, 1.0, 2.0)]
+        for _ in range(3):  # next to a mesh vertex: triangles cross the near plane
+            eyes.append(scene.verts[rng.integers(len(scene.verts))] + rng.normal(0, 0.05, 3))
+        for eye in eyes:
+            got, got_winner = depth_image(scene, 0, eye)
+            want, want_winner = _reference_depth(scene, eye)
+            assert got.tobytes() == want.tobytes()
+            assert np.array_equal(got_winner, want_winner)
+
+
 def test_depth_is_what_tinyrenderer_sees(client):
     """The original scene in PyBullet: the same surface at every pixel except on a few
     boundary pixels, TinyRenderer's float32 depth within its precision."""
