@@ -15,8 +15,9 @@ see, and the nearest hit beyond the near plane (0.01 m) is its depth along the o
 Pixels that see nothing read ``world.SKY_DEPTH`` (≈ 999.02, as the original's float32 depth
 does). Image-space culling: a cylinder is drawn only over the rows and columns of the bounding
 box of its projection (of its vertices in front of the near plane and of its edges' crossings
-of it); a triangle's row spans that lie wholly below the floor, which is drawn first and is
-nearer there, are skipped. The kernel is in the numba-compilable subset of Python (``_jit``);
+of it); a triangle's rows and row spans that lie wholly below the floor, which is drawn first
+and is nearer there, are skipped, and a row's span is found without a division wherever that
+decides it. The kernel is in the numba-compilable subset of Python (``_jit``);
 compiled and interpreted, it gives the same bits.
 """
 
@@ -49,7 +50,7 @@ RAYS.setflags(write=False)
 #: the rays' components as separate (n, n) arrays (contiguous rows for the vectorised loops)
 _RX, _RY, _RZ = (np.ascontiguousarray(RAYS[:, :, k]) for k in range(3))
 assert (RAYS != 0.0).all()  # no division by zero in _tunnel_image (a fact of the camera)
-assert (_RZ == _RZ[:, :1]).all()  # rows share d_z: the camera's right is level
+assert (_RZ[:, :1] == _RZ).all()  # rows share d_z: the camera's right is level
 _FRAME = np.ascontiguousarray(np.stack([CAMERA.forward, CAMERA.right, CAMERA.up]))
 _TAN = CAMERA.tan_half_fov
 #: row i's image coordinate v (the samples of row i)
