@@ -298,30 +298,35 @@ def _rasterize_cylinder(
                 b = (a + step) % m
                 walk = poly[_V, b] <= poly[_V, a]
                 a = b
+        # each chain's current edge a → b: u_a, v_a, v_b, slope du/dv and margin
         a1 = a2 = top
         b1, b2 = (top + 1) % m, (top + m - 1) % m
+        ua1, va1, vb1 = poly[_U, a1], poly[_V, a1], poly[_V, b1]
+        ua2, va2, vb2 = poly[_U, a2], poly[_V, a2], poly[_V, b2]
         s1 = s2 = g1 = g2 = 0.0
         fresh1 = fresh2 = False
         for i in range(r0, r1 + 1):
             v = _ROW_V[i]
             inside = walk
             if walk:
-                while b1 != bottom and v <= poly[_V, b1]:
+                while b1 != bottom and v <= vb1:
                     a1, b1, fresh1 = b1, (b1 + 1) % m, False
-                while b2 != bottom and v <= poly[_V, b2]:
+                    ua1, va1, vb1 = poly[_U, a1], poly[_V, a1], poly[_V, b1]
+                while b2 != bottom and v <= vb2:
                     a2, b2, fresh2 = b2, (b2 + m - 1) % m, False
-                inside = poly[_V, b1] < v < poly[_V, a1] and poly[_V, b2] < v < poly[_V, a2]
+                    ua2, va2, vb2 = poly[_U, a2], poly[_V, a2], poly[_V, b2]
+                inside = vb1 < v < va1 and vb2 < v < va2
             if inside:
                 if not fresh1:  # the edge's slope du/dv and a margin far above the rounding
-                    s1 = (poly[_U, b1] - poly[_U, a1]) / (poly[_V, b1] - poly[_V, a1])
-                    g1 = 1e-9 * (1.0 + abs(poly[_U, a1]) + abs(poly[_U, b1]))
+                    s1 = (poly[_U, b1] - ua1) / (vb1 - va1)
+                    g1 = 1e-9 * (1.0 + abs(ua1) + abs(poly[_U, b1]))
                     fresh1 = True
                 if not fresh2:
-                    s2 = (poly[_U, b2] - poly[_U, a2]) / (poly[_V, b2] - poly[_V, a2])
-                    g2 = 1e-9 * (1.0 + abs(poly[_U, a2]) + abs(poly[_U, b2]))
+                    s2 = (poly[_U, b2] - ua2) / (vb2 - va2)
+                    g2 = 1e-9 * (1.0 + abs(ua2) + abs(poly[_U, b2]))
                     fresh2 = True
-                u1 = poly[_U, a1] + (v - poly[_V, a1]) * s1
-                u2 = poly[_U, a2] + (v - poly[_V, a2]) * s2
+                u1 = ua1 + (v - va1) * s1
+                u2 = ua2 + (v - va2) * s2
                 # the span's ends lie in [lo_m, lo_p] and [hi_m, hi_p]
                 lo_m, lo_p = min(u1 - g1, u2 - g2), min(u1 + g1, u2 + g2)
                 hi_m, hi_p = max(u1 - g1, u2 - g2), max(u1 + g1, u2 + g2)
