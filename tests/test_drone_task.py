@@ -326,6 +326,9 @@ def test_presets_use_the_schema_and_valid_task_arguments():
     assert paper["prior"]["m"] == 50
     assert paper["prior"]["l"] == 50
     assert paper["sweep"]["n_envs"] == [980, 1480, 4480]
+    # Table I is the paper's N_O = 30 (§V-A): one generator setting, three N
+    assert paper["generator"]["n_obstacles"] == 30
+    assert paper["sweep"]["generator"] == {}
     assert presets["laptop"]["sweep"]["generator"]["n_obstacles"] == [10, 15, 20, 23, 25, 30]
     assert len(presets["laptop"]["sweep"]["n_envs"]) >= 2
 

@@ -75,7 +75,9 @@ PRESETS: dict[str, dict[str, Any]] = {
         "sweep": {"generator": {"n_obstacles": _SWEEP_N_O}, "n_envs": [250, 500, 1000]},
         "execution": {"chunk_size": 64},
     },
-    # the paper's scale (§V-A): m = l = 50, N ∈ {980, 1480, 4480}
+    # the paper's Table I (§V-A): N_O = 30, m = l = 50, N ∈ {980, 1480, 4480} and the
+    # data-splitting baseline at each N (Fig. 3's sweep over N_O is the laptop preset's; add it
+    # with --set 'sweep.generator.n_obstacles=[10, 15, 20, 23, 25, 30]', ~6× the time)
     "paper": {
         "task_params": {"backend": "analytic"},
         "generator": {"n_obstacles": 30},
@@ -83,7 +85,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "es": {**_ES, "iterations": 20, "pairs": 8},
         "real": {"n_envs": 4480, "n_test": 10000, "seed": 1},
         "certify": {"delta": 0.01, "objective": "kl"},
-        "sweep": {"generator": {"n_obstacles": _SWEEP_N_O}, "n_envs": [980, 1480, 4480]},
+        "sweep": {"generator": {}, "n_envs": [980, 1480, 4480]},
         "execution": {"backend": "process", "chunk_size": 64},
     },
 }
