@@ -2,15 +2,16 @@
 
     python examples/drone_generative_prior.py                      # laptop preset, ≤ 30 min
     python examples/drone_generative_prior.py --preset demo        # one generator setting, ~2 min
+    python examples/drone_generative_prior.py --preset paper       # Table I at N_O = 30, m = l = 50
     python examples/drone_generative_prior.py --preset paper --backend dask --scheduler tcp://...
 
 For every generative model D_gen (number of obstacles N_O) it trains m prior policies by
-evolution strategies on generated obstacle fields (from the shipped base network where one is
-shipped: N_O = 30), freezes them, certifies the best posterior on N real environments (N_O = 23:
-the ceiling, two walls and 20 cylinders) for several N, and compares with the data-splitting
-baseline of Veer et al. (2020) on the same N. The same run is ``pac-certify run --task drone
---preset laptop --out RUN``; the run folder's certificate.html holds the figure and the table.
-Re-running resumes.
+evolution strategies on generated obstacle fields (from the shipped base network of that N_O,
+trained on D_gen(N_O) only), freezes them, certifies the best posterior on N real environments
+(N_O = 23: the ceiling, two walls and 20 cylinders) for several N, and compares with the
+data-splitting baseline of Veer et al. (2020) on the same N. The same run is ``pac-certify run
+--task drone --preset laptop --out RUN``; the run folder's certificate.html holds the figure and
+the table. Re-running resumes.
 """
 
 from __future__ import annotations
