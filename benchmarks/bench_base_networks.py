@@ -20,7 +20,6 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
-import io  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -28,12 +27,7 @@ import numpy as np  # noqa: E402
 
 from simulators.drone.task import DroneTask  # noqa: E402
 from simulators.drone.train_base import SWEEP_N_O  # noqa: E402
-from simulators.drone.weights import base_path  # noqa: E402
-
-
-def load_params(path: Path) -> np.ndarray:
-    with np.load(io.BytesIO(path.read_bytes()), allow_pickle=False) as npz:
-        return np.array(npz["params"], dtype=np.float64)
+from simulators.drone.weights import base_path, read_weights  # noqa: E402
 
 
 def main() -> None:
@@ -51,7 +45,7 @@ def main() -> None:
     ]
     paths = args.weights if args.weights else [base_path(n) for n in SWEEP_N_O]
     policies = [("theta = 0 (DepthFilter)", task.initial_params())]
-    policies += [(str(p.name), load_params(p)) for p in paths if p.is_file()]
+    policies += [(str(p.name), read_weights(p.read_bytes())[0]) for p in paths if p.is_file()]
     print(f"{args.n_envs} envs of D (N_O = {task.real_n_obstacles}), seed {args.seed}")
     print(f"{'policy':<28} {'mean cost':>9} {'ratio':>6} {'wall s':>7} {'CPU s':>6}")
     baseline = None

@@ -18,7 +18,7 @@ import numpy as np
 
 from pac_certify.tasks import WarmStart
 
-__all__ = ["DATA_DIR", "base_path", "fingerprint", "load_base"]
+__all__ = ["DATA_DIR", "base_path", "fingerprint", "load_base", "read_weights"]
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 
@@ -28,15 +28,23 @@ def base_path(n_obstacles: int) -> Path:
     return DATA_DIR / f"base_no{int(n_obstacles)}.npz"
 
 
+def read_weights(data: bytes) -> tuple[np.ndarray, dict]:
+    """The ``params`` (float64) and the recipe's ``config`` of a base-network npz file's bytes
+    (no pickles)."""
+    with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+        return (
+            np.array(npz["params"], dtype=np.float64),
+            json.loads(str(npz["recipe"]))["config"],
+        )
+
+
 def load_base(n_obstacles: int) -> WarmStart | None:
     """The shipped base network of this N_O as a ``WarmStart`` (``None``: none shipped)."""
     path = base_path(n_obstacles)
     if not path.is_file():
         return None
     data = path.read_bytes()
-    with np.load(io.BytesIO(data), allow_pickle=False) as npz:
-        params = np.array(npz["params"], dtype=np.float64)
-        recipe = json.loads(str(npz["recipe"]))["config"]
+    params, recipe = read_weights(data)
     return WarmStart(
         params=params,
         description=(
