@@ -703,5 +703,8 @@ def test_reduced_base_recipe_is_reproducible_bit_for_bit(tmp_path):
         dataclasses.replace(config, validation_envs=0), log=lambda m: None
     )
     assert not np.array_equal(other, plain)
-    with pytest.raises(ValueError, match="lr_schedule"):
-        imitation.ImitationConfig(lr_schedule="linear")
+    from pac_certify import InvalidInputError
+
+    for name in ("lr_schedule", "target", "planner"):
+        with pytest.raises(InvalidInputError, match=name):
+            imitation.ImitationConfig(**{name: "linear"})

@@ -3,11 +3,15 @@
 Everything here sees generated environments only (``sample_environment`` with the generator's
 N_O and fixed seeds), never the real distribution D.
 
-- **Planner** (privileged: it simulates the obstacles it cannot see in the image). At a visited
-  state (position, step k) it flies each of the 25 primitives and then follows the current
-  policy to the end of the episode, and ranks them by how far the drone gets (primitives,
-  then waypoints): one step of rollout-based policy improvement. The *good* primitives of the
-  state are those that get farthest.
+- **Planner** (privileged: it knows the obstacles the network can only see in the image), one
+  of two (``planner``). ``"search"`` (the shipped networks', ``planner.plan_values``): a
+  depth-first search over primitive sequences ranks each of the 25 first primitives by the
+  widest safety margin (obstacles grown by 0.2 … 1.2 m) at which some sequence starting with it
+  reaches the horizon, then by how far it gets without a margin. ``"rollout"``: it flies each
+  primitive and then follows the current policy to the end of the episode, and ranks them by
+  how far the drone gets (one step of rollout-based policy improvement; weak where the current
+  policy is: with it, the networks trained on dense generators were the worse ones). The
+  *good* primitives of a state are those ranked first.
 - **DAgger** (Ross et al. 2011): the states come from rolling out the current network policy,
   so it is trained on the states it actually reaches; the dataset grows by one round of
   rollouts per iteration.
@@ -30,8 +34,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pac_certify.errors import InvalidInputError
+
 from .envs import build_scenes, parse_environment, sample_environment
 from .episode import LIBRARY, run_rollouts
+from .planner import plan_values
 from .policy import C1B, C1W, C2B, C2W, F1B, F1W, F2B, F2W, N_PARAMS, filter_scores
 from .world import HORIZON
 
@@ -40,6 +47,7 @@ __all__ = ["ImitationConfig", "label_states", "train_base_network"]
 
 TARGETS = ("set", "label")
 LR_SCHEDULES = ("constant", "cosine")
+PLANNERS = ("rollout", "search")
 
 
 @dataclass(frozen=True)
@@ -62,11 +70,16 @@ class ImitationConfig:
     target: str = "set"
     validation_envs: int = 0
     lr_schedule: str = "constant"
+    planner: str = "rollout"
 
     def __post_init__(self) -> None:
-        for name, choices in (("target", TARGETS), ("lr_schedule", LR_SCHEDULES)):
+        for name, choices in (
+            ("target", TARGETS), ("lr_schedule", LR_SCHEDULES), ("planner", PLANNERS)
+        ):  # fmt: skip
             if getattr(self, name) not in choices:
-                raise ValueError(f"{name} must be one of {choices}, got {getattr(self, name)!r}")
+                raise InvalidInputError(
+                    f"{name} must be one of {choices}, got {getattr(self, name)!r}"
+                )
 
 
 def _prim_to_index(prim: np.ndarray) -> np.ndarray:
@@ -96,6 +109,15 @@ def label_states(theta, scene, env_idx, positions, steps):
                        record_depth=True)  # fmt: skip
     value = _progress(out["step"], out["waypoint"]).reshape(n, 25)  # by primitive
     return value, out["first_depth"][::25]
+
+
+def _views(scene, env_idx, positions) -> np.ndarray:
+    """The depth images (n, 50, 50) the level drone sees at ``positions`` (the image depends on
+    the position only): the first image of a one-step rollout from each."""
+    n = len(env_idx)
+    out = run_rollouts(np.zeros((1, N_PARAMS)), np.zeros(n, np.int64), env_idx, scene,
+                       horizon=1, starts=positions, record_depth=True)  # fmt: skip
+    return out["first_depth"]
 
 
 def _forward(theta, x, f):
@@ -217,7 +239,10 @@ def train_base_network(config: ImitationConfig, log=print) -> tuple[np.ndarray, 
         env_idx = np.concatenate([np.full(k + 1, e) for e, k in enumerate(reached)])
         step_idx = np.concatenate([np.arange(k + 1) for k in reached])
         pos = out["positions"][env_idx, step_idx]
-        value, depth = label_states(theta, scene, env_idx, pos, step_idx)
+        if config.planner == "search":
+            value, depth = plan_values(scene, env_idx, pos, step_idx), _views(scene, env_idx, pos)
+        else:
+            value, depth = label_states(theta, scene, env_idx, pos, step_idx)
         f = np.empty((len(depth), 25))
         for i in range(len(depth)):
             filter_scores(depth[i], f[i])

@@ -31,12 +31,13 @@ SWEEP_N_O = (10, 15, 20, 23, 25, 30)
 #: the recipe of the shipped weights (one per N_O; the same settings for every N_O)
 BASE_CONFIG = {
     "envs_per_round": 160,
-    "rounds": 5,
+    "rounds": 7,
     "epochs": 15,
     "learning_rate": 0.003,
     "lr_schedule": "cosine",
     "validation_envs": 300,
     "seed": 0,
+    "planner": "search",
 }
 
 
