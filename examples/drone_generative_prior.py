@@ -17,10 +17,11 @@ the table. Re-running resumes.
 from __future__ import annotations
 
 import argparse
+import sys
 from collections import defaultdict
 
 import simulators
-from pac_certify import experiment_config, run_experiment
+from pac_certify import InvalidInputError, experiment_config, run_experiment
 
 
 def _pct(x: float | None) -> str:
@@ -78,4 +79,8 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except InvalidInputError as err:  # bad input: one line, exit 2 (as the CLI does)
+        print(f"error: {err}", file=sys.stderr)
+        raise SystemExit(2) from None

@@ -61,6 +61,19 @@ def test_example_script_prints_the_papers_table(tmp_path):
     assert "Table I" in proc.stdout
     assert "Fig. 3" in proc.stdout
     assert (tmp_path / "ex" / "certificate.html").is_file()
+    # a folder that is not a run folder is refused: one line, exit 2, nothing written
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("mine")
+    proc = subprocess.run(
+        [sys.executable, str(REPO / "examples" / "drone_generative_prior.py"), "--preset",
+         "smoke", "--out", str(foreign)],
+        capture_output=True, text=True, env=_env(), timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip().count("\n") == 0
+    assert "not a pac-certify run folder" in proc.stderr
+    assert sorted(p.name for p in foreign.iterdir()) == ["notes.txt"]
 
 
 def test_smoke_run_report_shows_an_environment_and_a_rollout(smoke_run):
