@@ -16,6 +16,8 @@ warm start included (``es.select = "best"``, recorded in the certificate). Measu
 demo's 500 held-out envs (m = 8, l = 16, 10 iterations; the former base network alone: 0.2372): mean
 held-out cost of the 8 priors 0.280 with σ = Adam steps = 0.01 (ES moves weights by ≈ 0.1 in
 10 steps and overfits the 16 envs), 0.227 with steps 0.003, 0.219 with σ = steps = 0.001.
+With the search planner's base networks (held-out cost of N_O = 30's alone on D ≈ 0.10) the
+demo's priors score 0.080–0.095 held-out and the laptop's 0.077–0.091 (README).
 """
 
 from __future__ import annotations
