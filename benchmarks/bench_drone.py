@@ -13,8 +13,10 @@ warm start), the shipped base network of N_O = 30 (trained: the warm start; its 
 longer) and that network perturbed by N(0, 0.01²) per weight (what ES evaluates).
 Environments: D (N_O = 23). Target (issue 10): ≥ 10,000 steps/s/core (analytic).
 The "kernel" rows time the compiled rollouts alone (``episode.run_rollouts`` on the packed
-scene built once); ``DroneTask.run`` also looks the environments up in its parse cache and
-packs them (``envs.build_scenes``) at every call, timed apart as "packing".
+scene built once); ``DroneTask.run`` also looks the environments up by their parse-cache keys
+and packs a list it has not seen (``envs.build_scenes``, kept in a small per-task cache, so
+ES's repeated calls on one dataset pack it once): that first packing is timed apart as
+"packing", the "analytic" rows are repeated calls on the packed list.
 """
 
 from __future__ import annotations
@@ -62,7 +64,9 @@ def main() -> None:
     _, _, parse_cpu = timed(lambda: [analytic.parse(e) for e in envs[2:]])
     for env in envs[:n_p]:  # the same parsed environments for the pybullet backend
         pybullet.parse(env)
-    scene, _, pack_cpu = timed(lambda: build_scenes([analytic.parse(e) for e in envs]))
+    scene = build_scenes([analytic.parse(e) for e in envs])
+    none = np.zeros(0, np.int64)  # no rollout: the task only packs the list (and keeps it)
+    _, _, pack_cpu = timed(lambda: analytic.run(pops["untrained"], none, none, envs))
     rows = {}
     for name, theta in pops.items():
         row = {}
@@ -110,7 +114,7 @@ def main() -> None:
         return
     print(f"load average {report['load_average'][0]:.2f} (numbers are upper bounds under load)")
     print(f"parsing an environment (20 drawn meshes): {report['parse_ms_per_env']} ms CPU")
-    print(f"packing {n_a} parsed environments (each analytic run): {pack_cpu:.3f} s CPU")
+    print(f"packing {n_a} parsed environments (once per list and task): {pack_cpu:.3f} s CPU")
     print(
         f"{'policy':<10} {'backend':<9} {'rollouts':>8} {'steps/s':>9} {'rollouts/s':>11} "
         f"{'steps/rollout':>14} {'CPU s':>8} {'wall s':>8}"

@@ -185,6 +185,36 @@ def test_parse_cache_keys_are_the_parsed_numbers():
     assert len(task._parsed) == 4
 
 
+def test_packed_scenes_are_cached_per_environment_list(monkeypatch):
+    """``run`` packs an environment list once (the same costs from the cached scene), keyed on
+    the parsed numbers; another list gets another scene; the cache stays within its bounds."""
+    from simulators.drone import task as task_module
+
+    task = DroneTask()
+    envs = [task.sample_real(np.random.default_rng([8, i])) for i in range(6)]
+    params = np.stack([task.initial_params(), task.initial_params() + 0.02])
+    first = task.evaluate(params, envs)
+    (scene,) = task._scenes.values()
+    assert np.array_equal(task.evaluate(params, [json.loads(json.dumps(e)) for e in envs]), first)
+    assert list(task._scenes.values()) == [scene]  # the same scene object, used again
+    fresh = DroneTask().evaluate(params, envs)  # packed anew by another task
+    assert first.tobytes() == fresh.tobytes()
+    reordered = envs[::-1]
+    assert np.array_equal(task.evaluate(params, reordered), first[:, ::-1])
+    assert len(task._scenes) == 2
+    assert {s.n_envs for s in task._scenes.values()} == {6}
+    assert task._scene(reordered, [task_module._cache_key(e) for e in reordered]) is not scene
+    monkeypatch.setattr(task_module, "_SCENE_CACHE_SIZE", 3)
+    monkeypatch.setattr(task_module, "_SCENE_CACHE_ENVS", 10)
+    for k in range(1, 6):
+        task.evaluate(params[:1], envs[:k])
+        assert len(task._scenes) <= 3
+        assert sum(s.n_envs for s in task._scenes.values()) <= 10
+    assert [s.n_envs for s in task._scenes.values()] == [4, 5]  # the latest within 10
+    task.evaluate(params[:1], envs * 2)  # 12 > 10 environments: packed, not kept
+    assert [s.n_envs for s in task._scenes.values()] == [4, 5]
+
+
 def test_real_and_generated_obstacle_counts(tasks):
     task = tasks["analytic"]
     assert len(task.sample_real(np.random.default_rng(0))["radii"]) == 23 - 3

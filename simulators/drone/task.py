@@ -27,7 +27,14 @@ from pac_certify.errors import InvalidInputError
 from simulators.base import EnvSpec, Task, WarmStart
 
 from . import weights
-from .envs import SPEC_KEYS, Obstacles, build_scenes, parse_environment, sample_environment
+from .envs import (
+    SPEC_KEYS,
+    Obstacles,
+    Scene,
+    build_scenes,
+    parse_environment,
+    sample_environment,
+)
 from .episode import COSTS, N_WAYPOINTS, costs_from_outcome, run_rollouts
 from .policy import N_PARAMS
 from .world import HORIZON
@@ -38,6 +45,11 @@ BACKENDS = ("analytic", "pybullet")
 #: parsed environments kept per process (~25 KB each, ~400 MB when full): more than the paper
 #: preset's N + N_test = 14,480, since the pipeline evaluates every prior policy on all of them
 _CACHE_SIZE = 16_384
+#: packed scenes kept per task (``DroneTask.run``): at most this many environment lists, of at
+#: most ``_SCENE_CACHE_ENVS`` environments in all (~60 KB each packed), so that ES's repeated
+#: calls on the same dataset Ŝ_i do not re-pack it; a longer list is packed and not kept
+_SCENE_CACHE_SIZE = 8
+_SCENE_CACHE_ENVS = 4_096
 
 
 def _check_int(value: object, name: str, low: int) -> int:
@@ -118,6 +130,7 @@ class DroneTask(Task):
         self.real_n_obstacles = _check_int(real_n_obstacles, "real_n_obstacles", 3)
         self.horizon = _check_int(horizon, "horizon", 1)
         self._parsed: OrderedDict[tuple, Obstacles] = OrderedDict()
+        self._scenes: OrderedDict[tuple, Scene] = OrderedDict()
         self._simulator = None
         if self.backend == "pybullet":
             from .backend_pybullet import PyBulletReference
@@ -234,7 +247,9 @@ class DroneTask(Task):
 
     def parse(self, env: EnvSpec) -> Obstacles:
         """The validated environment (cached per process: parsing builds 20 meshes)."""
-        key = _cache_key(env)
+        return self._parse(env, _cache_key(env))
+
+    def _parse(self, env: EnvSpec, key: tuple | None) -> Obstacles:
         if key is not None and key in self._parsed:
             self._parsed.move_to_end(key)
             return self._parsed[key]
@@ -269,13 +284,30 @@ class DroneTask(Task):
             raise InvalidInputError(
                 f"policy_of and env_of must be equally long, got {policy_of.size} and {env_of.size}"
             )
-        parsed = [self.parse(env) for env in envs]
+        keys = [_cache_key(env) for env in envs]
         if self._simulator is not None:
+            parsed = [self._parse(env, key) for env, key in zip(envs, keys, strict=True)]
             return self._simulator.run(params_batch, policy_of, env_of, parsed, self.horizon)
-        scene = build_scenes(parsed)
+        scene = self._scene(envs, keys)
         return run_rollouts(
             params_batch, policy_of, env_of, scene, horizon=self.horizon, record_depth=record_depth
         )
+
+    def _scene(self, envs: Sequence[EnvSpec], keys: list[tuple | None]) -> Scene:
+        """``envs`` parsed and packed (``envs.build_scenes``), cached by their parse-cache keys
+        (equal keys: identical environments, so an identical scene)."""
+        cacheable = len(envs) <= _SCENE_CACHE_ENVS and all(k is not None for k in keys)
+        key = tuple(keys)
+        if cacheable and key in self._scenes:
+            self._scenes.move_to_end(key)
+            return self._scenes[key]
+        scene = build_scenes([self._parse(env, k) for env, k in zip(envs, keys, strict=True)])
+        if cacheable:
+            self._scenes[key] = scene
+            total = sum(s.n_envs for s in self._scenes.values())
+            while len(self._scenes) > _SCENE_CACHE_SIZE or total > _SCENE_CACHE_ENVS:
+                total -= self._scenes.popitem(last=False)[1].n_envs
+        return scene
 
     def close(self) -> None:
         if self._simulator is not None:
