@@ -196,7 +196,8 @@ def test_packed_scenes_are_cached_per_environment_list(monkeypatch):
     first = task.evaluate(params, envs)
     (scene,) = task._scenes.values()
     assert np.array_equal(task.evaluate(params, [json.loads(json.dumps(e)) for e in envs]), first)
-    assert list(task._scenes.values()) == [scene]  # the same scene object, used again
+    assert len(task._scenes) == 1
+    assert next(iter(task._scenes.values())) is scene  # the same scene, used again
     fresh = DroneTask().evaluate(params, envs)  # packed anew by another task
     assert first.tobytes() == fresh.tobytes()
     reordered = envs[::-1]
