@@ -313,6 +313,40 @@ def test_floor_cull_changes_no_pixel():
             assert np.array_equal(winner, got_winner)
 
 
+def test_cylinders_culled_out_of_view_draw_nothing():
+    """``render._out_of_view``: every drawn-mesh vertex lies within the capsule it assumes
+    (core + ``_MESH_REACH``), and a cylinder it culls draws no pixel when drawn alone; from
+    eyes all over the tunnel it culls most of the cylinders that draw nothing."""
+    from simulators.drone import render
+    from simulators.drone.render import cylinder_depth
+
+    rng = np.random.default_rng(12)
+    culled = empty = 0
+    alone = np.empty((IMAGE_SIZE, IMAGE_SIZE))
+    for i in range(8):
+        scene = build_scenes(
+            [parse_environment(sample_environment(np.random.default_rng([12, i]), 30))]
+        )
+        for c in range(scene.cyl_start[1]):
+            centre, axis, radius, half = np.split(scene.cores[c], [3, 6, 7])
+            rel = scene.verts[scene.vert_start[c] : scene.vert_start[c + 1]] - centre
+            along = rel @ axis
+            radial = np.linalg.norm(rel - along[:, None] * axis, axis=1)
+            assert (np.abs(along) <= half[0] + 0.002).all()
+            assert (radial <= radius[0] + 0.003).all()
+        for _ in range(6):
+            eye = np.array([rng.uniform(-4.5, 4.5), rng.uniform(-1, 14), rng.uniform(0.05, 3.9)])
+            for c in range(scene.cyl_start[1]):
+                cylinder_depth(eye, c, scene.face_start, scene.planes, scene.vert_start,
+                               scene.verts, scene.tris, alone)  # fmt: skip
+                drawn = np.isfinite(alone).any()
+                empty += not drawn
+                if render._out_of_view(eye, scene.cores[c]):
+                    culled += 1
+                    assert not drawn
+    assert culled > 0.8 * empty > 0
+
+
 def _reference_depth(scene, eye):
     """Every front triangle drawn row by row over its whole bounding box, each row's span
     from the exact edge crossings (u_a + (v − v_a)(u_b − u_a)/(v_b − v_a)), no culling: what

@@ -93,7 +93,9 @@ def _rollouts(
             out_positions[r, k, 2] = pz
         for k in range(first_step[r], horizon):
             eye[0], eye[1], eye[2] = px + offset[0], py + offset[1], pz + offset[2]
-            render_depth(eye, c0, c1, face_start, planes, vert_start, verts, tris, depth, winner)
+            render_depth(
+                eye, c0, c1, cores, face_start, planes, vert_start, verts, tris, depth, winner
+            )
             if k == first_step[r] and out_first_depth.shape[0] > 0:
                 out_first_depth[r] = depth
             if k == first_step[r] and forced[r] >= 0:

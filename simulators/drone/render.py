@@ -394,6 +394,47 @@ def _draw_cylinder(
     )  # fmt: skip
 
 
+#: how far beyond its collision core (``Scene.cores``: radius and half length shrunk by the
+#: collision margin) a cylinder's drawn mesh may reach: its vertices lie within the visual
+#: margin (0.001 m) of the prism and are rounded to float32 (~1e-6 m); a test checks it
+_MESH_REACH = 0.01
+#: the image's extreme samples: u from −1 to 1 − 2/n (columns), v from 1 − 2/n to −1 (rows)
+_LAST_SAMPLE = 1.0 - 2.0 / IMAGE_SIZE
+
+
+@njit
+def _out_of_view(eye, core) -> bool:
+    """True when cylinder ``core`` is certainly drawn nowhere: its drawn mesh lies within the
+    capsule of radius ``core[6]`` + ``_MESH_REACH`` around its axis segment (half length
+    ``core[7]`` + ``_MESH_REACH``) and that capsule is wholly behind the near plane, or wholly
+    beyond one side of the image by 1e-6 in u or v (an image-plane point (u, v) of depth z is
+    the camera point (x, y) = z·tan·(u, v); a linear f(x, y, z) < 0 at every point of the
+    capsule holds at every vertex of the mesh and at its edges' crossings of the near plane,
+    so ``_draw_cylinder`` would find an empty box of rows or columns and draw nothing).
+    Checking it costs two camera transforms instead of the mesh's ~23 projections."""
+    rx, ry, rz = core[0] - eye[0], core[1] - eye[1], core[2] - eye[2]
+    half, reach = core[7] + _MESH_REACH, core[6] + _MESH_REACH
+    ax, ay, az = half * core[3], half * core[4], half * core[5]
+    # the centre's camera coordinates and the half axis's (x right, y up, z depth)
+    x = rx * _FRAME[1, 0] + ry * _FRAME[1, 1] + rz * _FRAME[1, 2]
+    y = rx * _FRAME[2, 0] + ry * _FRAME[2, 1] + rz * _FRAME[2, 2]
+    z = rx * _FRAME[0, 0] + ry * _FRAME[0, 1] + rz * _FRAME[0, 2]
+    dx = ax * _FRAME[1, 0] + ay * _FRAME[1, 1] + az * _FRAME[1, 2]
+    dy = ax * _FRAME[2, 0] + ay * _FRAME[2, 1] + az * _FRAME[2, 2]
+    dz = ax * _FRAME[0, 0] + ay * _FRAME[0, 1] + az * _FRAME[0, 2]
+    slack = 1e-6  # metres: far above the rounding of these coordinates (~1e-14)
+    if z + abs(dz) + reach < NEAR - slack:
+        return True  # behind the near plane
+    t_lo, t_hi = _TAN * (1.0 + 1e-6), _TAN * (_LAST_SAMPLE + 1e-6)
+    for fx, fy, fz in ((1.0, 0.0, t_lo), (-1.0, 0.0, t_hi), (0.0, 1.0, t_lo), (0.0, -1.0, t_hi)):
+        # f = fx·x + fy·y + fz·z < 0: u < −1 − 1e-6, u > 1 − 2/n + 1e-6, likewise v
+        f = fx * x + fy * y + fz * z
+        df = abs(fx * dx + fy * dy + fz * dz)
+        if f + df + reach * math.sqrt(1.0 + fz * fz) < -slack:
+            return True
+    return False
+
+
 #: scratch size: vertices of a drawn cylinder mesh (at most one per support direction)
 _MAX_VERTS = len(SUPPORT_DIRECTIONS)
 
@@ -414,14 +455,18 @@ def cylinder_depth(eye, c, face_start, planes, vert_start, verts, tris, out) -> 
 
 
 @njit
-def render_depth(eye, c0, c1, face_start, planes, vert_start, verts, tris, out, winner):
+def render_depth(eye, c0, c1, cores, face_start, planes, vert_start, verts, tris, out, winner):
     """Depth image (n, n) seen from ``eye`` in the environment whose cylinders are rows
-    c0..c1 − 1 of the packed scene; ``winner`` receives the surface id of every pixel."""
+    c0..c1 − 1 of the packed scene; ``winner`` receives the surface id of every pixel.
+    Cylinders certainly out of view (``_out_of_view``, from their ``cores``) are not
+    projected."""
     n = out.shape[0]
     # at most one of floor / ceiling and one wall can be in front of a ray
     _tunnel_image(eye[0], eye[1], eye[2], _RX, _RY, _RZ, out, winner)
     cam, uv, poly = np.empty((_MAX_VERTS, 3)), np.empty((_MAX_VERTS, 2)), np.empty(_POLY_SHAPE)
     for c in range(c0, c1):
+        if _out_of_view(eye, cores[c]):
+            continue
         _draw_cylinder(
             eye, c, face_start, planes, vert_start, verts, tris, cam, uv, poly, out, winner,
             4 + c - c0, True,
@@ -440,7 +485,7 @@ def depth_image(scene, env_index: int, eye: np.ndarray) -> tuple[np.ndarray, np.
     winner = np.empty((n, n), np.int64)
     c0, c1 = scene.cyl_start[env_index], scene.cyl_start[env_index + 1]
     render_depth(
-        np.asarray(eye, float), c0, c1, scene.face_start, scene.planes, scene.vert_start,
-        scene.verts, scene.tris, out, winner,
+        np.asarray(eye, float), c0, c1, scene.cores, scene.face_start, scene.planes,
+        scene.vert_start, scene.verts, scene.tris, out, winner,
     )  # fmt: skip
     return out, winner
