@@ -16,6 +16,7 @@ from conftest import _env
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy.spatial.transform import Rotation
 
+from simulators.drone._jit import njit
 from simulators.drone.collide import (
     HULL,
     SIDE_PLANES,
@@ -31,7 +32,7 @@ from simulators.drone.envs import (
 )
 from simulators.drone.episode import costs_from_outcome, run_rollouts
 from simulators.drone.meshes import DRONE_HULL_XY, cylinder_visual_mesh
-from simulators.drone.policy import N_PARAMS, SHAPES, act
+from simulators.drone.policy import C1B, C1W, C2B, C2W, F1B, F1W, F2B, F2W, N_PARAMS, SHAPES, act
 from simulators.drone.primitives import build_library, quaternion_matrix
 from simulators.drone.render import depth_image
 from simulators.drone.world import CAMERA, FAR, IMAGE_SIZE, SKY_DEPTH, START
@@ -539,6 +540,75 @@ def test_policy_against_an_independent_forward_pass():
         np.testing.assert_allclose(out, want, rtol=1e-10, atol=1e-9)
         r, c = divmod(int(np.argmax(want)), 5)
         assert act(theta, depth) == abs(r - 4) + 5 * c
+
+
+@njit
+def _scores_summed_one_by_one(weights, depth, h1, h2, h3, out):
+    """The forward pass as it was written before fc1 was vectorised: every sum one chain from
+    its bias, terms in PyTorch's order (the bits ``policy_scores`` must keep)."""
+    for ch in range(2):
+        for i in range(24):
+            for j in range(24):
+                s = weights[C1B + ch]
+                for a in range(4):
+                    for b in range(4):
+                        s += weights[C1W + 16 * ch + 4 * a + b] * depth[2 * i + a, 2 * j + b]
+                h1[ch, i, j] = s if s >= 0.0 else math.expm1(s)
+    for i in range(23):
+        for j in range(23):
+            s = weights[C2B]
+            for ch in range(2):
+                for a in range(2):
+                    for b in range(2):
+                        s += weights[C2W + 4 * ch + 2 * a + b] * h1[ch, i + a, j + b]
+            h2[23 * i + j] = s if s >= 0.0 else math.expm1(s)
+    for o in range(25):
+        s = weights[F1B + o]
+        for k in range(529):
+            s += weights[F1W + 25 * k + o] * h2[k]
+        h3[o] = s if s >= 0.0 else math.expm1(s)
+    for r in range(5):
+        for c in range(5):
+            s = 0.0
+            for a in range(5):
+                for b in range(5):
+                    s += depth[9 + 5 * r + a, 13 + 5 * c + b]
+            out[5 * r + c] = s / 25.0
+    for o in range(25):
+        s = weights[F2B + o]
+        for k in range(25):
+            s += weights[F2W + 25 * o + k] * h3[k]
+        out[o] = 1000.0 * math.tanh(s) + out[o]
+
+
+def test_policy_scores_keep_the_bits_of_sums_one_by_one():
+    """The vectorised forward pass against the plain one, bit for bit, on rendered images (D
+    and D_gen, from rollouts) and random ones, for θ = 0, the base network, perturbations of
+    it and random networks."""
+    from simulators.drone.policy import kernel_layout, policy_scores
+    from simulators.drone.weights import load_base
+
+    rng = np.random.default_rng(14)
+    envs = [parse_environment(sample_environment(np.random.default_rng([14, i]), 23 + i % 8))
+            for i in range(40)]  # fmt: skip
+    base = load_base(30).params
+    out = run_rollouts(base[None, :], np.zeros(40, int), np.arange(40), build_scenes(envs),
+                       record_depth=True)  # fmt: skip
+    images = list(out["first_depth"])
+    for _ in range(40):
+        depth = rng.uniform(0.05, 40.0, (50, 50))
+        depth[rng.uniform(size=(50, 50)) < rng.uniform()] = SKY_DEPTH
+        images.append(depth)
+    thetas = [np.zeros(N_PARAMS), base, base + 0.01 * rng.standard_normal(N_PARAMS)]
+    thetas += [rng.normal(0, 0.1, N_PARAMS) for _ in range(3)]
+    scratch = (np.empty((2, 24, 24)), np.empty(529), np.empty(25))
+    for theta in thetas:
+        weights = kernel_layout(theta)
+        for depth in images:
+            got, want = np.empty(25), np.empty(25)
+            policy_scores(weights, depth, *scratch, got)
+            _scores_summed_one_by_one(weights, depth, *scratch, want)
+            assert got.tobytes() == want.tobytes()
 
 
 def test_filter_policy_on_the_real_distribution():

@@ -46,6 +46,7 @@ _OFF = np.cumsum([0] + [int(np.prod(s)) for s in SHAPES.values()])
 C1W, C1B, C2W, C2B, F1W, F1B, F2W, F2B = (int(x) for x in _OFF[:8])
 _ROW0, _COL0, _BLOCK = 9, 13, 5  # the filter's crop depth[9:34, 13:38] in 5×5 blocks
 _SCALE = 1000.0
+_FC1_QUADS = 529 - 529 % 4  # fc1's inputs taken four at a time, then the rest one by one
 
 
 @njit
@@ -81,8 +82,9 @@ def policy_scores(weights, depth, h1, h2, h3, out) -> None:
     ``kernel_layout``; h1 (2, 24, 24), h2 (529,), h3 (25,) are scratch buffers.
 
     Every sum starts from its bias and adds its terms in PyTorch's order (input channel, kernel
-    row, kernel column; linear inputs left to right). fc1's 529-term sums run five at a time
-    (independent chains, the same order each).
+    row, kernel column; linear inputs left to right). fc1's 25 sums of 529 terms run side by
+    side (a loop over the outputs, which the compiler vectorises), four inputs a pass, each sum
+    still adding them left to right.
     """
     for ch in range(2):
         for i in range(24):
@@ -100,19 +102,23 @@ def policy_scores(weights, depth, h1, h2, h3, out) -> None:
                     for b in range(2):
                         s += weights[C2W + 4 * ch + 2 * a + b] * h1[ch, i + a, j + b]
             h2[23 * i + j] = _elu(s)
-    for o in range(0, 25, 5):
-        s0, s1, s2 = weights[F1B + o], weights[F1B + o + 1], weights[F1B + o + 2]
-        s3, s4 = weights[F1B + o + 3], weights[F1B + o + 4]
-        for k in range(529):
-            x = h2[k]
-            base = F1W + 25 * k + o
-            s0 += weights[base] * x
-            s1 += weights[base + 1] * x
-            s2 += weights[base + 2] * x
-            s3 += weights[base + 3] * x
-            s4 += weights[base + 4] * x
-        h3[o], h3[o + 1], h3[o + 2] = _elu(s0), _elu(s1), _elu(s2)
-        h3[o + 3], h3[o + 4] = _elu(s3), _elu(s4)
+    for o in range(25):
+        h3[o] = weights[F1B + o]
+    for k in range(0, _FC1_QUADS, 4):  # weights[F1W + 25·k + o]: input k, output o
+        x0, x1, x2, x3 = h2[k], h2[k + 1], h2[k + 2], h2[k + 3]
+        base = F1W + 25 * k
+        for o in range(25):
+            s = h3[o] + weights[base + o] * x0
+            s += weights[base + 25 + o] * x1
+            s += weights[base + 50 + o] * x2
+            h3[o] = s + weights[base + 75 + o] * x3
+    for k in range(_FC1_QUADS, 529):
+        x = h2[k]
+        base = F1W + 25 * k
+        for o in range(25):
+            h3[o] += weights[base + o] * x
+    for o in range(25):
+        h3[o] = _elu(h3[o])
     filter_scores(depth, out)
     for o in range(25):
         s = weights[F2B + o]
