@@ -143,7 +143,7 @@ def _project_mesh(eye, verts, tris, v0, v1, f0, f1, cam, uv) -> tuple[float, flo
         return umin, umax, vmin, vmax  # no edge crosses the near plane
     for f in range(f0, f1):
         for c in range(3):
-            a, b = tris[f, c], tris[f, (c + 1) % 3]
+            a, b = tris[f, c], tris[f, _next(c, 3)]
             if a > b:
                 continue  # each edge once (it is shared by two triangles)
             za, zb = cam[a - v0, 2], cam[b - v0, 2]
@@ -157,6 +157,18 @@ def _project_mesh(eye, verts, tris, v0, v1, f0, f1, cam, uv) -> tuple[float, flo
                 u, v = x / (NEAR * _TAN), y / (NEAR * _TAN)
                 umin, umax, vmin, vmax = min(umin, u), max(umax, u), min(vmin, v), max(vmax, v)
     return umin, umax, vmin, vmax
+
+
+@njit
+def _next(a: int, m: int) -> int:
+    """(a + 1) mod m for 0 ≤ a < m, without an integer division."""
+    return a + 1 if a + 1 < m else 0
+
+
+@njit
+def _prev(a: int, m: int) -> int:
+    """(a − 1) mod m for 0 ≤ a < m, without an integer division."""
+    return a - 1 if a > 0 else m - 1
 
 
 #: the ``poly`` scratch: u and v (rows) of the clipped triangle's vertices (columns)
@@ -249,7 +261,7 @@ def _rasterize_cylinder(
         m = 0
         for a in range(3):
             p = tris[f, a] - v0
-            q = tris[f, (a + 1) % 3] - v0
+            q = tris[f, _next(a, 3)] - v0
             za, zb = cam[p, 2], cam[q, 2]
             if za >= NEAR:
                 poly[_U, m], poly[_V, m] = uv[p, 0], uv[p, 1]
@@ -292,15 +304,15 @@ def _rasterize_cylinder(
         # forwards, the second backwards; where both are monotone in v, a row strictly
         # inside an edge of each meets exactly those two
         walk = not tiny and poly[_V, top] > poly[_V, bottom]
-        for step in (1, m - 1):
+        for forward in (True, False):
             a = top
             while walk and a != bottom:
-                b = (a + step) % m
+                b = _next(a, m) if forward else _prev(a, m)
                 walk = poly[_V, b] <= poly[_V, a]
                 a = b
         # each chain's current edge a → b: u_a, v_a, v_b, slope du/dv and margin
         a1 = a2 = top
-        b1, b2 = (top + 1) % m, (top + m - 1) % m
+        b1, b2 = _next(top, m), _prev(top, m)
         ua1, va1, vb1 = poly[_U, a1], poly[_V, a1], poly[_V, b1]
         ua2, va2, vb2 = poly[_U, a2], poly[_V, a2], poly[_V, b2]
         s1 = s2 = g1 = g2 = 0.0
@@ -310,10 +322,10 @@ def _rasterize_cylinder(
             inside = walk
             if walk:
                 while b1 != bottom and v <= vb1:
-                    a1, b1, fresh1 = b1, (b1 + 1) % m, False
+                    a1, b1, fresh1 = b1, _next(b1, m), False
                     ua1, va1, vb1 = poly[_U, a1], poly[_V, a1], poly[_V, b1]
                 while b2 != bottom and v <= vb2:
-                    a2, b2, fresh2 = b2, (b2 + m - 1) % m, False
+                    a2, b2, fresh2 = b2, _prev(b2, m), False
                     ua2, va2, vb2 = poly[_U, a2], poly[_V, a2], poly[_V, b2]
                 inside = vb1 < v < va1 and vb2 < v < va2
             if inside:
