@@ -203,6 +203,13 @@ def _rows_over_floor(poly, m, lx, ly, lz, keep, r0, r1) -> tuple[int, int]:
     g0 = lx * _FRAME[0, 0] + ly * _FRAME[0, 1] + lz * _FRAME[0, 2]
     gu = _TAN * (lx * _FRAME[1, 0] + ly * _FRAME[1, 1] + lz * _FRAME[1, 2])
     gv = _TAN * (lx * _FRAME[2, 0] + ly * _FRAME[2, 1] + lz * _FRAME[2, 2])
+    return _rows_where(poly, m, g0, gu, gv, keep, r0, r1)
+
+
+@njit
+def _rows_where(poly, m, g0, gu, gv, keep, r0, r1) -> tuple[int, int]:
+    """Rows r0..r1 narrowed to those the polygon's part where g = g0 + gu·u + gv·v ≤ ``keep``
+    projects onto, widened by far more than the rounding; empty (r0 > r1) if it has none."""
     lo, hi, scale = math.inf, -math.inf, 1.0
     for a in range(m):
         b = a + 1 if a + 1 < m else 0
@@ -298,6 +305,13 @@ def _rasterize_cylinder(
         g_margin = 1e-9 * (abs(lx) + abs(ly) + abs(lz)) * 4.0
         if floor_cull:
             r0, r1 = _rows_over_floor(poly, m, lx, ly, lz, 2.0 * g_margin, r0, r1)
+        # rows whose part of the polygon lies beyond a side of the image draw nothing (the
+        # triangles near the eye reach far beyond it): keep u ≥ −1 − margin, u ≤ 1 − 2/n + margin
+        u_margin = 1e-9 * (1.0 + max(abs(umin), abs(umax), abs(vmin), abs(vmax)))
+        if umin < -1.0 - u_margin and r0 <= r1:
+            r0, r1 = _rows_where(poly, m, -1.0 - u_margin, -1.0, 0.0, 0.0, r0, r1)
+        if umax > _LAST_SAMPLE + u_margin and r0 <= r1:
+            r0, r1 = _rows_where(poly, m, -_LAST_SAMPLE - u_margin, 1.0, 0.0, 0.0, r0, r1)
         if r0 > r1:
             continue
         # the polygon's two chains from its top vertex down to its bottom one, the first
