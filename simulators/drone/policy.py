@@ -55,6 +55,14 @@ def _elu(x: float) -> float:
 
 
 @njit
+def _elu_all(h) -> None:
+    """ELU in place over a layer's sums, apart from the loops that compute them (so that those
+    keep their weights in registers across the libm calls)."""
+    for k in range(h.shape[0]):
+        h[k] = _elu(h[k])
+
+
+@njit
 def filter_scores(depth, out) -> None:
     """The DepthFilter: mean depth of the 25 blocks, rows top-down then columns."""
     for r in range(5):
@@ -93,7 +101,8 @@ def policy_scores(weights, depth, h1, h2, h3, out) -> None:
                 for a in range(4):
                     for b in range(4):
                         s += weights[C1W + 16 * ch + 4 * a + b] * depth[2 * i + a, 2 * j + b]
-                h1[ch, i, j] = _elu(s)
+                h1[ch, i, j] = s
+    _elu_all(h1.reshape(-1))
     for i in range(23):
         for j in range(23):
             s = weights[C2B]
@@ -101,7 +110,8 @@ def policy_scores(weights, depth, h1, h2, h3, out) -> None:
                 for a in range(2):
                     for b in range(2):
                         s += weights[C2W + 4 * ch + 2 * a + b] * h1[ch, i + a, j + b]
-            h2[23 * i + j] = _elu(s)
+            h2[23 * i + j] = s
+    _elu_all(h2)
     for o in range(25):
         h3[o] = weights[F1B + o]
     for k in range(0, _FC1_QUADS, 4):  # weights[F1W + 25·k + o]: input k, output o
@@ -117,8 +127,7 @@ def policy_scores(weights, depth, h1, h2, h3, out) -> None:
         base = F1W + 25 * k
         for o in range(25):
             h3[o] += weights[base + o] * x
-    for o in range(25):
-        h3[o] = _elu(h3[o])
+    _elu_all(h3)
     filter_scores(depth, out)
     for o in range(25):
         s = weights[F2B + o]
