@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import subprocess
 import sys
 
@@ -655,6 +656,33 @@ def test_compiled_and_interpreted_kernels_agree_bit_for_bit():
     assert results[0].pop("jit") is True
     assert results[1].pop("jit") is False
     assert results[0] == results[1]
+
+
+def test_compiled_kernels_are_recompiled_when_a_module_they_call_changes(tmp_path):
+    """numba's cache alone keeps a kernel compiled with the old version of a function it calls
+    from another file; ``_jit.njit`` stamps the cache with the whole package's sources."""
+    package = tmp_path / "kernels"
+    package.mkdir()
+    (package / "outer.py").write_text(
+        "from simulators.drone._jit import njit\nfrom inner import value\n\n\n"
+        "@njit\ndef outer(x):\n    return value(x)\n"
+    )
+    script = "import json; from outer import outer; print(json.dumps(outer(1.0)))"
+    env = _env()
+    env["PYTHONPATH"] = os.pathsep.join([str(package), env["PYTHONPATH"]])
+    env["PAC_CERTIFY_NO_JIT"] = ""
+    results = []
+    for factor in (2.0, 3.0, 3.0):
+        (package / "inner.py").write_text(
+            f"from simulators.drone._jit import njit\n\n\n@njit\ndef value(x):\n"
+            f"    return {factor} * x\n"
+        )
+        proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                              env=env, cwd=package, timeout=300)  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+        results.append(json.loads(proc.stdout))
+    assert results == [2.0, 3.0, 3.0]
+    assert list((package / "__pycache__").glob("outer.outer-*.nbi"))  # it was cached
 
 
 def test_imitation_gradient_matches_finite_differences():

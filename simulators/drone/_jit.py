@@ -5,12 +5,22 @@ float64 arrays, ``math`` functions, no numpy reductions), so the compiled and th
 versions perform the same IEEE-754 operations in the same order and agree bit for bit (a test
 checks it). numba comes with the ``sim`` extra; without it everything still runs, much slower.
 Set ``PAC_CERTIFY_NO_JIT=1`` to force the interpreted path.
+
+numba's on-disk cache is invalidated only when the decorated function's own file changes, not
+when a function it calls (compiled into it) or a constant it reads changes in another module:
+an edit to ``policy.py`` would leave ``episode._rollouts`` running the old forward pass. So
+every function compiled here is cached under a stamp of all the Python files of its package
+(``_package_digest``): any edit there recompiles its kernels.
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import inspect
 import os
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 __all__ = ["JIT_ENABLED", "njit"]
@@ -40,4 +50,23 @@ def njit(
     if _numba is None:
         fn.py_func = fn  # type: ignore[attr-defined]
         return fn
-    return _numba.njit(cache=True, nogil=True, error_model=error_model)(fn)
+    dispatcher = _numba.njit(cache=True, nogil=True, error_model=error_model)(fn)
+    try:  # numba keeps the stamp a cache index must match here (numba 0.5x-0.6x)
+        index = dispatcher._cache._cache_file
+        index._source_stamp = (index._source_stamp, _package_digest(inspect.getfile(fn)))
+    except AttributeError:  # pragma: no cover - another numba: compile in every process
+        dispatcher = _numba.njit(cache=False, nogil=True, error_model=error_model)(fn)
+    return dispatcher
+
+
+@functools.cache
+def _package_digest_of(folder: str) -> str:
+    digest = hashlib.sha256()
+    for path in sorted(Path(folder).glob("*.py")):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def _package_digest(source_file: str) -> str:
+    """SHA-256 of the names and contents of the Python files beside ``source_file``."""
+    return _package_digest_of(str(Path(source_file).resolve().parent))
