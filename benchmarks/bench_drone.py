@@ -1,7 +1,7 @@
 """Drone throughput: primitive steps/s per core, the analytic kernel against PyBullet.
 
-    PYTHONPATH=. python benchmarks/bench_drone.py            # ~2 min
-    PYTHONPATH=. python benchmarks/bench_drone.py --quick    # ~30 s
+    PYTHONPATH=. python benchmarks/bench_drone.py            # ~40 s
+    PYTHONPATH=. python benchmarks/bench_drone.py --quick    # ~5 s (+ ~30 s compiling after an edit)
 
 Environments are parsed (their meshes built) before the timing, which is reported apart.
 A primitive step is one depth image, one policy decision and the collision checks of the

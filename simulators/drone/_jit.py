@@ -51,7 +51,7 @@ def njit(
         fn.py_func = fn  # type: ignore[attr-defined]
         return fn
     dispatcher = _numba.njit(cache=True, nogil=True, error_model=error_model)(fn)
-    try:  # numba keeps the stamp a cache index must match here (numba 0.5x-0.6x)
+    try:  # where numba (0.68) keeps the stamp its cache index must match
         index = dispatcher._cache._cache_file
         index._source_stamp = (index._source_stamp, _package_digest(inspect.getfile(fn)))
     except AttributeError:  # pragma: no cover - another numba: compile in every process
