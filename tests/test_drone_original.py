@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import subprocess
 import sys
 
@@ -16,6 +17,7 @@ from conftest import _env
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy.spatial.transform import Rotation
 
+from simulators.drone._jit import njit
 from simulators.drone.collide import (
     HULL,
     SIDE_PLANES,
@@ -31,7 +33,7 @@ from simulators.drone.envs import (
 )
 from simulators.drone.episode import costs_from_outcome, run_rollouts
 from simulators.drone.meshes import DRONE_HULL_XY, cylinder_visual_mesh
-from simulators.drone.policy import N_PARAMS, SHAPES, act
+from simulators.drone.policy import C1B, C1W, C2B, C2W, F1B, F1W, F2B, F2W, N_PARAMS, SHAPES, act
 from simulators.drone.primitives import build_library, quaternion_matrix
 from simulators.drone.render import depth_image
 from simulators.drone.world import CAMERA, FAR, IMAGE_SIZE, SKY_DEPTH, START
@@ -313,6 +315,40 @@ def test_floor_cull_changes_no_pixel():
             assert np.array_equal(winner, got_winner)
 
 
+def test_cylinders_culled_out_of_view_draw_nothing():
+    """``render._out_of_view``: every drawn-mesh vertex lies within the capsule it assumes
+    (core + ``_MESH_REACH``), and a cylinder it culls draws no pixel when drawn alone; from
+    eyes all over the tunnel it culls most of the cylinders that draw nothing."""
+    from simulators.drone import render
+    from simulators.drone.render import cylinder_depth
+
+    rng = np.random.default_rng(12)
+    culled = empty = 0
+    alone = np.empty((IMAGE_SIZE, IMAGE_SIZE))
+    for i in range(8):
+        scene = build_scenes(
+            [parse_environment(sample_environment(np.random.default_rng([12, i]), 30))]
+        )
+        for c in range(scene.cyl_start[1]):
+            centre, axis, radius, half = np.split(scene.cores[c], [3, 6, 7])
+            rel = scene.verts[scene.vert_start[c] : scene.vert_start[c + 1]] - centre
+            along = rel @ axis
+            radial = np.linalg.norm(rel - along[:, None] * axis, axis=1)
+            assert (np.abs(along) <= half[0] + 0.002).all()
+            assert (radial <= radius[0] + 0.003).all()
+        for _ in range(6):
+            eye = np.array([rng.uniform(-4.5, 4.5), rng.uniform(-1, 14), rng.uniform(0.05, 3.9)])
+            for c in range(scene.cyl_start[1]):
+                cylinder_depth(eye, c, scene.face_start, scene.planes, scene.vert_start,
+                               scene.verts, scene.tris, alone)  # fmt: skip
+                drawn = np.isfinite(alone).any()
+                empty += not drawn
+                if render._out_of_view(eye, scene.cores[c]):
+                    culled += 1
+                    assert not drawn
+    assert culled > 0.8 * empty > 0
+
+
 def _reference_depth(scene, eye):
     """Every front triangle drawn row by row over its whole bounding box, each row's span
     from the exact edge crossings (u_a + (v − v_a)(u_b − u_a)/(v_b − v_a)), no culling: what
@@ -507,6 +543,75 @@ def test_policy_against_an_independent_forward_pass():
         assert act(theta, depth) == abs(r - 4) + 5 * c
 
 
+@njit
+def _scores_summed_one_by_one(weights, depth, h1, h2, h3, out):
+    """The forward pass as it was written before fc1 was vectorised: every sum one chain from
+    its bias, terms in PyTorch's order (the bits ``policy_scores`` must keep)."""
+    for ch in range(2):
+        for i in range(24):
+            for j in range(24):
+                s = weights[C1B + ch]
+                for a in range(4):
+                    for b in range(4):
+                        s += weights[C1W + 16 * ch + 4 * a + b] * depth[2 * i + a, 2 * j + b]
+                h1[ch, i, j] = s if s >= 0.0 else math.expm1(s)
+    for i in range(23):
+        for j in range(23):
+            s = weights[C2B]
+            for ch in range(2):
+                for a in range(2):
+                    for b in range(2):
+                        s += weights[C2W + 4 * ch + 2 * a + b] * h1[ch, i + a, j + b]
+            h2[23 * i + j] = s if s >= 0.0 else math.expm1(s)
+    for o in range(25):
+        s = weights[F1B + o]
+        for k in range(529):
+            s += weights[F1W + 25 * k + o] * h2[k]
+        h3[o] = s if s >= 0.0 else math.expm1(s)
+    for r in range(5):
+        for c in range(5):
+            s = 0.0
+            for a in range(5):
+                for b in range(5):
+                    s += depth[9 + 5 * r + a, 13 + 5 * c + b]
+            out[5 * r + c] = s / 25.0
+    for o in range(25):
+        s = weights[F2B + o]
+        for k in range(25):
+            s += weights[F2W + 25 * o + k] * h3[k]
+        out[o] = 1000.0 * math.tanh(s) + out[o]
+
+
+def test_policy_scores_keep_the_bits_of_sums_one_by_one():
+    """The vectorised forward pass against the plain one, bit for bit, on rendered images (D
+    and D_gen, from rollouts) and random ones, for θ = 0, the base network, perturbations of
+    it and random networks."""
+    from simulators.drone.policy import kernel_layout, policy_scores
+    from simulators.drone.weights import load_base
+
+    rng = np.random.default_rng(14)
+    envs = [parse_environment(sample_environment(np.random.default_rng([14, i]), 23 + i % 8))
+            for i in range(40)]  # fmt: skip
+    base = load_base(30).params
+    out = run_rollouts(base[None, :], np.zeros(40, int), np.arange(40), build_scenes(envs),
+                       record_depth=True)  # fmt: skip
+    images = list(out["first_depth"])
+    for _ in range(40):
+        depth = rng.uniform(0.05, 40.0, (50, 50))
+        depth[rng.uniform(size=(50, 50)) < rng.uniform()] = SKY_DEPTH
+        images.append(depth)
+    thetas = [np.zeros(N_PARAMS), base, base + 0.01 * rng.standard_normal(N_PARAMS)]
+    thetas += [rng.normal(0, 0.1, N_PARAMS) for _ in range(3)]
+    scratch = (np.empty((2, 24, 24)), np.empty(529), np.empty(25))
+    for theta in thetas:
+        weights = kernel_layout(theta)
+        for depth in images:
+            got, want = np.empty(25), np.empty(25)
+            policy_scores(weights, depth, *scratch, got)
+            _scores_summed_one_by_one(weights, depth, *scratch, want)
+            assert got.tobytes() == want.tobytes()
+
+
 def test_filter_policy_on_the_real_distribution():
     """θ = 0 is the original's DepthFilter alone; on D it survives most of the tunnel."""
     specs = [sample_environment(np.random.default_rng([7, i]), 23) for i in range(60)]
@@ -551,6 +656,33 @@ def test_compiled_and_interpreted_kernels_agree_bit_for_bit():
     assert results[0].pop("jit") is True
     assert results[1].pop("jit") is False
     assert results[0] == results[1]
+
+
+def test_compiled_kernels_are_recompiled_when_a_module_they_call_changes(tmp_path):
+    """numba's cache alone keeps a kernel compiled with the old version of a function it calls
+    from another file; ``_jit.njit`` stamps the cache with the whole package's sources."""
+    package = tmp_path / "kernels"
+    package.mkdir()
+    (package / "outer.py").write_text(
+        "from simulators.drone._jit import njit\nfrom inner import value\n\n\n"
+        "@njit\ndef outer(x):\n    return value(x)\n"
+    )
+    script = "import json; from outer import outer; print(json.dumps(outer(1.0)))"
+    env = _env()
+    env["PYTHONPATH"] = os.pathsep.join([str(package), env["PYTHONPATH"]])
+    env["PAC_CERTIFY_NO_JIT"] = ""
+    results = []
+    for factor in (2.0, 3.0, 3.0):
+        (package / "inner.py").write_text(
+            f"from simulators.drone._jit import njit\n\n\n@njit\ndef value(x):\n"
+            f"    return {factor} * x\n"
+        )
+        proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                              env=env, cwd=package, timeout=300)  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+        results.append(json.loads(proc.stdout))
+    assert results == [2.0, 3.0, 3.0]
+    assert list((package / "__pycache__").glob("outer.outer-*.nbi"))  # it was cached
 
 
 def test_imitation_gradient_matches_finite_differences():

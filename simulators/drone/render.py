@@ -143,7 +143,7 @@ def _project_mesh(eye, verts, tris, v0, v1, f0, f1, cam, uv) -> tuple[float, flo
         return umin, umax, vmin, vmax  # no edge crosses the near plane
     for f in range(f0, f1):
         for c in range(3):
-            a, b = tris[f, c], tris[f, (c + 1) % 3]
+            a, b = tris[f, c], tris[f, _next(c, 3)]
             if a > b:
                 continue  # each edge once (it is shared by two triangles)
             za, zb = cam[a - v0, 2], cam[b - v0, 2]
@@ -157,6 +157,18 @@ def _project_mesh(eye, verts, tris, v0, v1, f0, f1, cam, uv) -> tuple[float, flo
                 u, v = x / (NEAR * _TAN), y / (NEAR * _TAN)
                 umin, umax, vmin, vmax = min(umin, u), max(umax, u), min(vmin, v), max(vmax, v)
     return umin, umax, vmin, vmax
+
+
+@njit
+def _next(a: int, m: int) -> int:
+    """(a + 1) mod m for 0 ≤ a < m, without an integer division."""
+    return a + 1 if a + 1 < m else 0
+
+
+@njit
+def _prev(a: int, m: int) -> int:
+    """(a − 1) mod m for 0 ≤ a < m, without an integer division."""
+    return a - 1 if a > 0 else m - 1
 
 
 #: the ``poly`` scratch: u and v (rows) of the clipped triangle's vertices (columns)
@@ -191,6 +203,13 @@ def _rows_over_floor(poly, m, lx, ly, lz, keep, r0, r1) -> tuple[int, int]:
     g0 = lx * _FRAME[0, 0] + ly * _FRAME[0, 1] + lz * _FRAME[0, 2]
     gu = _TAN * (lx * _FRAME[1, 0] + ly * _FRAME[1, 1] + lz * _FRAME[1, 2])
     gv = _TAN * (lx * _FRAME[2, 0] + ly * _FRAME[2, 1] + lz * _FRAME[2, 2])
+    return _rows_where(poly, m, g0, gu, gv, keep, r0, r1)
+
+
+@njit
+def _rows_where(poly, m, g0, gu, gv, keep, r0, r1) -> tuple[int, int]:
+    """Rows r0..r1 narrowed to those the polygon's part where g = g0 + gu·u + gv·v ≤ ``keep``
+    projects onto, widened by far more than the rounding; empty (r0 > r1) if it has none."""
     lo, hi, scale = math.inf, -math.inf, 1.0
     for a in range(m):
         b = a + 1 if a + 1 < m else 0
@@ -249,7 +268,7 @@ def _rasterize_cylinder(
         m = 0
         for a in range(3):
             p = tris[f, a] - v0
-            q = tris[f, (a + 1) % 3] - v0
+            q = tris[f, _next(a, 3)] - v0
             za, zb = cam[p, 2], cam[q, 2]
             if za >= NEAR:
                 poly[_U, m], poly[_V, m] = uv[p, 0], uv[p, 1]
@@ -286,21 +305,28 @@ def _rasterize_cylinder(
         g_margin = 1e-9 * (abs(lx) + abs(ly) + abs(lz)) * 4.0
         if floor_cull:
             r0, r1 = _rows_over_floor(poly, m, lx, ly, lz, 2.0 * g_margin, r0, r1)
+        # rows whose part of the polygon lies beyond a side of the image draw nothing (the
+        # triangles near the eye reach far beyond it): keep u ≥ −1 − margin, u ≤ 1 − 2/n + margin
+        u_margin = 1e-9 * (1.0 + max(abs(umin), abs(umax), abs(vmin), abs(vmax)))
+        if umin < -1.0 - u_margin and r0 <= r1:
+            r0, r1 = _rows_where(poly, m, -1.0 - u_margin, -1.0, 0.0, 0.0, r0, r1)
+        if umax > _LAST_SAMPLE + u_margin and r0 <= r1:
+            r0, r1 = _rows_where(poly, m, -_LAST_SAMPLE - u_margin, 1.0, 0.0, 0.0, r0, r1)
         if r0 > r1:
             continue
         # the polygon's two chains from its top vertex down to its bottom one, the first
         # forwards, the second backwards; where both are monotone in v, a row strictly
         # inside an edge of each meets exactly those two
         walk = not tiny and poly[_V, top] > poly[_V, bottom]
-        for step in (1, m - 1):
+        for forward in (True, False):
             a = top
             while walk and a != bottom:
-                b = (a + step) % m
+                b = _next(a, m) if forward else _prev(a, m)
                 walk = poly[_V, b] <= poly[_V, a]
                 a = b
         # each chain's current edge a → b: u_a, v_a, v_b, slope du/dv and margin
         a1 = a2 = top
-        b1, b2 = (top + 1) % m, (top + m - 1) % m
+        b1, b2 = _next(top, m), _prev(top, m)
         ua1, va1, vb1 = poly[_U, a1], poly[_V, a1], poly[_V, b1]
         ua2, va2, vb2 = poly[_U, a2], poly[_V, a2], poly[_V, b2]
         s1 = s2 = g1 = g2 = 0.0
@@ -310,10 +336,10 @@ def _rasterize_cylinder(
             inside = walk
             if walk:
                 while b1 != bottom and v <= vb1:
-                    a1, b1, fresh1 = b1, (b1 + 1) % m, False
+                    a1, b1, fresh1 = b1, _next(b1, m), False
                     ua1, va1, vb1 = poly[_U, a1], poly[_V, a1], poly[_V, b1]
                 while b2 != bottom and v <= vb2:
-                    a2, b2, fresh2 = b2, (b2 + m - 1) % m, False
+                    a2, b2, fresh2 = b2, _prev(b2, m), False
                     ua2, va2, vb2 = poly[_U, a2], poly[_V, a2], poly[_V, b2]
                 inside = vb1 < v < va1 and vb2 < v < va2
             if inside:
@@ -394,6 +420,47 @@ def _draw_cylinder(
     )  # fmt: skip
 
 
+#: how far beyond its collision core (``Scene.cores``: radius and half length shrunk by the
+#: collision margin) a cylinder's drawn mesh may reach: its vertices lie within the visual
+#: margin (0.001 m) of the prism and are rounded to float32 (~1e-6 m); a test checks it
+_MESH_REACH = 0.01
+#: the image's extreme samples: u from −1 to 1 − 2/n (columns), v from 1 − 2/n to −1 (rows)
+_LAST_SAMPLE = 1.0 - 2.0 / IMAGE_SIZE
+
+
+@njit
+def _out_of_view(eye, core) -> bool:
+    """True when cylinder ``core`` is certainly drawn nowhere: its drawn mesh lies within the
+    capsule of radius ``core[6]`` + ``_MESH_REACH`` around its axis segment (half length
+    ``core[7]`` + ``_MESH_REACH``) and that capsule is wholly behind the near plane, or wholly
+    beyond one side of the image by 1e-6 in u or v (an image-plane point (u, v) of depth z is
+    the camera point (x, y) = z·tan·(u, v); a linear f(x, y, z) < 0 at every point of the
+    capsule holds at every vertex of the mesh and at its edges' crossings of the near plane,
+    so ``_draw_cylinder`` would find an empty box of rows or columns and draw nothing).
+    Checking it costs two camera transforms instead of the mesh's ~23 projections."""
+    rx, ry, rz = core[0] - eye[0], core[1] - eye[1], core[2] - eye[2]
+    half, reach = core[7] + _MESH_REACH, core[6] + _MESH_REACH
+    ax, ay, az = half * core[3], half * core[4], half * core[5]
+    # the centre's camera coordinates and the half axis's (x right, y up, z depth)
+    x = rx * _FRAME[1, 0] + ry * _FRAME[1, 1] + rz * _FRAME[1, 2]
+    y = rx * _FRAME[2, 0] + ry * _FRAME[2, 1] + rz * _FRAME[2, 2]
+    z = rx * _FRAME[0, 0] + ry * _FRAME[0, 1] + rz * _FRAME[0, 2]
+    dx = ax * _FRAME[1, 0] + ay * _FRAME[1, 1] + az * _FRAME[1, 2]
+    dy = ax * _FRAME[2, 0] + ay * _FRAME[2, 1] + az * _FRAME[2, 2]
+    dz = ax * _FRAME[0, 0] + ay * _FRAME[0, 1] + az * _FRAME[0, 2]
+    slack = 1e-6  # metres: far above the rounding of these coordinates (~1e-14)
+    if z + abs(dz) + reach < NEAR - slack:
+        return True  # behind the near plane
+    t_lo, t_hi = _TAN * (1.0 + 1e-6), _TAN * (_LAST_SAMPLE + 1e-6)
+    for fx, fy, fz in ((1.0, 0.0, t_lo), (-1.0, 0.0, t_hi), (0.0, 1.0, t_lo), (0.0, -1.0, t_hi)):
+        # f = fx·x + fy·y + fz·z < 0: u < −1 − 1e-6, u > 1 − 2/n + 1e-6, likewise v
+        f = fx * x + fy * y + fz * z
+        df = abs(fx * dx + fy * dy + fz * dz)
+        if f + df + reach * math.sqrt(1.0 + fz * fz) < -slack:
+            return True
+    return False
+
+
 #: scratch size: vertices of a drawn cylinder mesh (at most one per support direction)
 _MAX_VERTS = len(SUPPORT_DIRECTIONS)
 
@@ -414,14 +481,18 @@ def cylinder_depth(eye, c, face_start, planes, vert_start, verts, tris, out) -> 
 
 
 @njit
-def render_depth(eye, c0, c1, face_start, planes, vert_start, verts, tris, out, winner):
+def render_depth(eye, c0, c1, cores, face_start, planes, vert_start, verts, tris, out, winner):
     """Depth image (n, n) seen from ``eye`` in the environment whose cylinders are rows
-    c0..c1 − 1 of the packed scene; ``winner`` receives the surface id of every pixel."""
+    c0..c1 − 1 of the packed scene; ``winner`` receives the surface id of every pixel.
+    Cylinders certainly out of view (``_out_of_view``, from their ``cores``) are not
+    projected."""
     n = out.shape[0]
     # at most one of floor / ceiling and one wall can be in front of a ray
     _tunnel_image(eye[0], eye[1], eye[2], _RX, _RY, _RZ, out, winner)
     cam, uv, poly = np.empty((_MAX_VERTS, 3)), np.empty((_MAX_VERTS, 2)), np.empty(_POLY_SHAPE)
     for c in range(c0, c1):
+        if _out_of_view(eye, cores[c]):
+            continue
         _draw_cylinder(
             eye, c, face_start, planes, vert_start, verts, tris, cam, uv, poly, out, winner,
             4 + c - c0, True,
@@ -440,7 +511,7 @@ def depth_image(scene, env_index: int, eye: np.ndarray) -> tuple[np.ndarray, np.
     winner = np.empty((n, n), np.int64)
     c0, c1 = scene.cyl_start[env_index], scene.cyl_start[env_index + 1]
     render_depth(
-        np.asarray(eye, float), c0, c1, scene.face_start, scene.planes, scene.vert_start,
-        scene.verts, scene.tris, out, winner,
+        np.asarray(eye, float), c0, c1, scene.cores, scene.face_start, scene.planes,
+        scene.vert_start, scene.verts, scene.tris, out, winner,
     )  # fmt: skip
     return out, winner
