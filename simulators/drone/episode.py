@@ -56,6 +56,40 @@ _OFFSET = np.ascontiguousarray(CAMERA.offset)
 
 
 @njit
+def primitive_contact(
+    px, py, pz, prim, c0, c1, cores, boxes, waypoints, rotations, hull_at, rim, side_planes,
+    ball_centre, ball_radius, near, world, centre,
+) -> int:  # fmt: skip
+    """The waypoint of the first contact flying primitive ``prim`` from (px, py, pz) among
+    cylinders c0..c1 of ``cores`` and the boxes (−1: none) — the episode's collision check;
+    ``near``, ``world`` and ``centre`` are scratch."""
+    n_near = 0
+    bx = px + ball_centre[prim, 0]
+    by = py + ball_centre[prim, 1]
+    bz = pz + ball_centre[prim, 2]
+    for c in range(c0, c1):
+        if not ball_clear_of_cylinder(bx, by, bz, cores[c], ball_radius[prim]):
+            for q in range(8):
+                near[n_near, q] = cores[c, q]
+            n_near += 1
+    for t in range(waypoints.shape[1]):
+        centre[0] = px + waypoints[prim, t, 0]
+        centre[1] = py + waypoints[prim, t, 1]
+        centre[2] = pz + waypoints[prim, t, 2]
+        if not waypoint_may_touch(centre, near, n_near, boxes):
+            continue
+        for v in range(world.shape[0]):
+            world[v, 0] = centre[0] + hull_at[prim, t, v, 0]
+            world[v, 1] = centre[1] + hull_at[prim, t, v, 1]
+            world[v, 2] = centre[2] + hull_at[prim, t, v, 2]
+        if waypoint_collides(
+            world, centre, rotations[prim, t], near[:n_near], boxes, rim, side_planes
+        ):
+            return t
+    return -1
+
+
+@njit
 def _rollouts(
     thetas, policy_of, env_of, horizon, cyl_start, cores, face_start, planes, vert_start,
     verts, tris, boxes, waypoints, rotations, hull_at, rim, side_planes, ball_centre,
@@ -105,32 +139,10 @@ def _rollouts(
                 prim = score_to_primitive(scores)
             out_prims[r, k] = prim
             steps += 1
-            # the cylinders that may come near the drone during this primitive
-            n_near = 0
-            bx = px + ball_centre[prim, 0]
-            by = py + ball_centre[prim, 1]
-            bz = pz + ball_centre[prim, 2]
-            for c in range(c0, c1):
-                if not ball_clear_of_cylinder(bx, by, bz, cores[c], ball_radius[prim]):
-                    for q in range(8):
-                        near[n_near, q] = cores[c, q]
-                    n_near += 1
-            hit = -1
-            for t in range(n_way):
-                centre[0] = px + waypoints[prim, t, 0]
-                centre[1] = py + waypoints[prim, t, 1]
-                centre[2] = pz + waypoints[prim, t, 2]
-                if not waypoint_may_touch(centre, near, n_near, boxes):
-                    continue
-                for v in range(world.shape[0]):
-                    world[v, 0] = centre[0] + hull_at[prim, t, v, 0]
-                    world[v, 1] = centre[1] + hull_at[prim, t, v, 1]
-                    world[v, 2] = centre[2] + hull_at[prim, t, v, 2]
-                if waypoint_collides(
-                    world, centre, rotations[prim, t], near[:n_near], boxes, rim, side_planes
-                ):
-                    hit = t
-                    break
+            hit = primitive_contact(
+                px, py, pz, prim, c0, c1, cores, boxes, waypoints, rotations, hull_at, rim,
+                side_planes, ball_centre, ball_radius, near, world, centre,
+            )  # fmt: skip
             if hit >= 0:
                 out_step[r] = k
                 out_way[r] = hit
@@ -219,37 +231,3 @@ def contact_arrays() -> tuple[np.ndarray, ...]:
     rotations, hull at each waypoint, rim, side planes, ball centre and radius."""
     return (BOX_CORES, _WAYPOINTS, _ROTATIONS, _HULL_AT, DRONE_HULL_XY, SIDE_PLANES,
             _BALL_CENTRE, _BALL_RADIUS)  # fmt: skip
-
-
-@njit
-def primitive_contact(
-    px, py, pz, prim, c0, c1, cores, boxes, waypoints, rotations, hull_at, rim, side_planes,
-    ball_centre, ball_radius, near, world, centre,
-) -> int:  # fmt: skip
-    """The waypoint of the first contact flying primitive ``prim`` from (px, py, pz) among
-    cylinders c0..c1 of ``cores`` and the boxes (−1: none) — the episode's collision check;
-    ``near``, ``world`` and ``centre`` are scratch."""
-    n_near = 0
-    bx = px + ball_centre[prim, 0]
-    by = py + ball_centre[prim, 1]
-    bz = pz + ball_centre[prim, 2]
-    for c in range(c0, c1):
-        if not ball_clear_of_cylinder(bx, by, bz, cores[c], ball_radius[prim]):
-            for q in range(8):
-                near[n_near, q] = cores[c, q]
-            n_near += 1
-    for t in range(waypoints.shape[1]):
-        centre[0] = px + waypoints[prim, t, 0]
-        centre[1] = py + waypoints[prim, t, 1]
-        centre[2] = pz + waypoints[prim, t, 2]
-        if not waypoint_may_touch(centre, near, n_near, boxes):
-            continue
-        for v in range(world.shape[0]):
-            world[v, 0] = centre[0] + hull_at[prim, t, v, 0]
-            world[v, 1] = centre[1] + hull_at[prim, t, v, 1]
-            world[v, 2] = centre[2] + hull_at[prim, t, v, 2]
-        if waypoint_collides(
-            world, centre, rotations[prim, t], near[:n_near], boxes, rim, side_planes
-        ):
-            return t
-    return -1
