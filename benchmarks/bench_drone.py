@@ -1,18 +1,26 @@
-"""Drone task throughput: rollouts/s per core for each backend, depth images/s, and the ratio.
+"""Drone throughput: primitive steps/s per core, the analytic kernel against PyBullet.
 
-    PYTHONPATH=. python benchmarks/bench_drone.py            # ~1-2 min
-    PYTHONPATH=. python benchmarks/bench_drone.py --quick    # ~20 s
+    PYTHONPATH=. python benchmarks/bench_drone.py            # ~40 s
+    PYTHONPATH=. python benchmarks/bench_drone.py --quick    # ~5 s (+ ~30 s compiling after an edit)
 
-Everything runs in this one process (one core; BLAS threads pinned to 1), and the two backends
-are timed in the same run on the same policies and environments, so the ratio is meaningful
-on a shared machine even when the absolute numbers are not. Times are CPU seconds of this
-process (``time.process_time``) next to wall-clock seconds.
-
-Policies: an ES-like population (the initial parameters plus seeded N(0, 0.03²) perturbations,
-what ``evaluate`` sees during prior training) and a "straight" population whose bias favours
-flying straight on (longer episodes: more steps per rollout). Environments: D_gen with
-N_O = 23. Targets (issue 6): pybullet ≥ 18 rollouts/s/core, analytic ≥ 150 rollouts/s/core
-and ≥ 6× pybullet.
+Environments are parsed (their meshes built) before the timing, which is reported apart.
+A primitive step is one depth image, one policy decision and the collision checks of the
+primitive's 20 waypoints. One process, BLAS pinned to one thread; both backends run the same
+policies in the same run (the ratio is meaningful on a shared machine even when the absolute
+numbers are not). Rates are per CPU second of this process; CPU and wall seconds are printed
+side by side. Policies: θ = 0 (the DepthFilter alone: untrained, what ES starts from without a
+warm start), the shipped base network of N_O = 30 (trained: the warm start; its episodes are
+longer) and that network perturbed by N(0, 0.01²) per weight (what ES evaluates).
+Environments: D (N_O = 23). Target (issue 10): ≥ 10,000 steps/s/core (analytic).
+The "kernel" rows time the compiled rollouts alone (``episode.run_rollouts`` on the packed
+scene built once); ``DroneTask.run`` also looks the environments up by their parse-cache keys
+and packs a list it has not seen (``envs.build_scenes``, kept in a small per-task cache, so
+ES's repeated calls on one dataset pack it once): that first packing is timed apart as
+"packing", the "analytic" rows are repeated calls on the packed list.
+Every row is the fastest of ``--repeat`` runs (3; 1 with ``--quick``), both backends alike:
+on a shared machine the fastest run is the least disturbed one. "stages" splits a primitive
+step of the trained policy into the depth image and the policy's forward pass (µs per image,
+compiled loops over the states its rollouts visited, fastest of the repeats).
 """
 
 from __future__ import annotations
@@ -28,139 +36,163 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from simulators.drone import DroneTask  # noqa: E402
+import simulators  # noqa: E402
+from simulators.drone._jit import njit  # noqa: E402
+from simulators.drone.envs import build_scenes  # noqa: E402
+from simulators.drone.episode import run_rollouts  # noqa: E402
+from simulators.drone.policy import kernel_layout, policy_scores  # noqa: E402
+from simulators.drone.render import render_depth  # noqa: E402
+from simulators.drone.world import CAMERA, IMAGE_SIZE  # noqa: E402
 
 
-def populations(task: DroneTask, size: int) -> dict[str, np.ndarray]:
-    theta = task.initial_params()
-    rng = np.random.default_rng(2024)
-    es_like = theta + 0.03 * rng.standard_normal((size, theta.size))
-    es_like[0] = theta
-    straight = es_like.copy()
-    for row in straight:
-        task.policy.unpack(row)["fc2_b"][12] += 3.0  # primitive 12: dx = dz = 0
-    return {"es_like": es_like, "straight": straight}
+def timed(fn, repeat: int = 1):
+    """fn's result and the wall and CPU seconds of its fastest (CPU) run of ``repeat``."""
+    best = None
+    for _ in range(repeat):
+        wall, cpu = time.perf_counter(), time.process_time()
+        out = fn()
+        run = (out, time.perf_counter() - wall, time.process_time() - cpu)
+        best = run if best is None or run[2] < best[2] else best
+    return best
 
 
-def timed(fn):
-    wall, cpu = time.perf_counter(), time.process_time()
-    out = fn()
-    return out, time.perf_counter() - wall, time.process_time() - cpu
+@njit
+def _render_all(eyes, env_of, scene_arrays, depths) -> None:
+    cyl_start, cores, face_start, planes, vert_start, verts, tris = scene_arrays
+    winner = np.empty(depths.shape[1:], np.int64)
+    for s in range(eyes.shape[0]):
+        e = env_of[s]
+        render_depth(
+            eyes[s], cyl_start[e], cyl_start[e + 1], cores, face_start, planes, vert_start,
+            verts, tris, depths[s], winner,
+        )  # fmt: skip
 
 
-def bench_rollouts(tasks, pops, envs_analytic, envs_pybullet) -> dict:
-    out = {}
-    analytic, pybullet = tasks
-    for name, params in pops.items():
-        row = {}
-        for label, task, envs in (
-            ("analytic", analytic, envs_analytic),
-            ("pybullet", pybullet, envs_pybullet),
-        ):
-            batch, wall, cpu = timed(lambda t=task, e=envs, p=params: t.run(p, e))
-            n = params.shape[0] * len(envs)
-            steps = int((batch.primitives >= 0).sum())
-            row[label] = {
-                "rollouts": n,
-                "steps_per_rollout": round(steps / n, 2),
-                "cpu_s": round(cpu, 3),
-                "wall_s": round(wall, 3),
-                "rollouts_per_s": round(n / cpu, 1),
-                "steps_per_s": round(steps / cpu, 1),
-            }
-        # same policies on the common environments: the costs must agree exactly
-        common = envs_pybullet
-        same = np.array_equal(analytic.evaluate(params, common), pybullet.evaluate(params, common))
-        row["ratio_rollouts_per_s"] = round(
-            row["analytic"]["rollouts_per_s"] / row["pybullet"]["rollouts_per_s"], 1
-        )
-        row["ratio_steps_per_s"] = round(
-            row["analytic"]["steps_per_s"] / row["pybullet"]["steps_per_s"], 1
-        )
-        row["costs_identical_on_common_envs"] = bool(same)
-        out[name] = row
-    return out
+@njit
+def _policy_all(weights, depths, scores) -> None:
+    h1, h2, h3 = np.empty((2, 24, 24)), np.empty(529), np.empty(25)
+    for s in range(depths.shape[0]):
+        policy_scores(weights, depths[s], h1, h2, h3, scores[s])
 
 
-def bench_images(tasks, envs, n_positions: int) -> dict:
-    """Depth images per second: analytic (batched), pybullet refined, pybullet raw render."""
-    analytic, pybullet = tasks
-    rng = np.random.default_rng(7)
-    pos = np.stack(
-        [
-            rng.choice([-1.0, -0.5, 0.0, 0.5, 1.0], n_positions),
-            1.25 * rng.integers(0, 8, n_positions),
-            2.0 + rng.choice([-0.5, 0.0, 0.5], n_positions),
-        ],
-        axis=1,
-    )
-    env = envs[0]
-    a_scene = analytic.scene(env)
-    _, _, cpu_a = timed(lambda: a_scene.sense(np.zeros(n_positions, np.intp), pos))
-    p_scene = pybullet.scene(env)
-    _, _, cpu_p = timed(lambda: p_scene.sense(np.zeros(n_positions, np.intp), pos))
-    _, _, cpu_r = timed(lambda: [p_scene.render_raw(q) for q in pos])
-    return {
-        "analytic_images_per_s": round(n_positions / cpu_a, 1),
-        "pybullet_images_per_s": round(n_positions / cpu_p, 1),
-        "pybullet_raw_tinyrenderer_images_per_s": round(n_positions / cpu_r, 1),
-        "ratio": round(cpu_p / cpu_a, 1),
+def stages(theta: np.ndarray, scene, repeat: int) -> dict[str, float]:
+    """µs per image of the depth image and of the policy, on the states ``theta`` visits."""
+    out = run_rollouts(theta, np.zeros(scene.n_envs, np.int64), np.arange(scene.n_envs), scene)
+    rollout, step = np.nonzero(out["primitives"] >= 0)
+    eyes = np.ascontiguousarray(out["positions"][rollout, step] + CAMERA.offset)
+    depths = np.empty((len(eyes), IMAGE_SIZE, IMAGE_SIZE))
+    arrays = (scene.cyl_start, scene.cores, scene.face_start, scene.planes, scene.vert_start,
+              scene.verts, scene.tris)  # fmt: skip
+    weights, scores = kernel_layout(theta)[0], np.empty((len(eyes), 25))
+    jobs = {
+        "render_us": lambda: _render_all(eyes, rollout.astype(np.int64), arrays, depths),
+        "policy_us": lambda: _policy_all(weights, depths, scores),
     }
+    result = {"states": len(eyes)}
+    for name, job in jobs.items():
+        job()  # compile (or load the cache) first
+        result[name] = round(1e6 * timed(job, repeat)[2] / len(eyes), 1)
+    return result
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="smaller batches (~20 s)")
-    parser.add_argument("--json", action="store_true", help="print the raw numbers as JSON")
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--repeat", type=int, default=None, help="runs per row (fastest kept)")
     args = parser.parse_args()
-    size, n_a, n_p, n_img = (8, 20, 4, 40) if args.quick else (16, 50, 10, 200)
-    analytic, pybullet = DroneTask(backend="analytic"), DroneTask(backend="pybullet")
-    envs = [
-        analytic.sample_generated(np.random.default_rng([99, i]), n_obstacles=23)
-        for i in range(n_a)
-    ]
-    pops = populations(analytic, size)
-    analytic.evaluate(pops["es_like"][:2], envs[:2])  # warm-up (imports, caches)
-    pybullet.evaluate(pops["es_like"][:1], envs[:1])
-    report = {
-        "population": size,
-        "envs": {"analytic": n_a, "pybullet": n_p},
-        "rollouts": bench_rollouts((analytic, pybullet), pops, envs, envs[:n_p]),
-        "images": bench_images((analytic, pybullet), envs, n_img),
-        "targets": {"pybullet_rollouts_per_s": 18, "analytic_rollouts_per_s": 150, "ratio": 6},
+    n_a, n_p = (100, 4) if args.quick else (1000, 12)
+    repeat = args.repeat or (1 if args.quick else 3)
+    analytic = simulators.make("drone")
+    pybullet = simulators.make("drone", backend="pybullet")
+    envs = [analytic.sample_real(np.random.default_rng([99, i])) for i in range(n_a)]
+    rng = np.random.default_rng(2024)
+    trained = analytic.warm_start({"n_obstacles": 30}).params[None, :]
+    pops = {
+        "untrained": np.zeros((1, analytic.policy_dim)),
+        "trained": trained,
+        "perturbed": trained + 0.01 * rng.standard_normal((1, analytic.policy_dim)),
     }
+    analytic.evaluate(pops["untrained"], envs[:2])  # warm-up: numba compile or cache load
+    pybullet.evaluate(pops["untrained"], envs[:1])
+    _, _, parse_cpu = timed(lambda: [analytic.parse(e) for e in envs[2:]])
+    for env in envs[:n_p]:  # the same parsed environments for the pybullet backend
+        pybullet.parse(env)
+    scene = build_scenes([analytic.parse(e) for e in envs])
+    none = np.zeros(0, np.int64)  # no rollout: the task only packs the list (and keeps it)
+    _, _, pack_cpu = timed(lambda: analytic.run(pops["untrained"], none, none, envs))
+    rows = {}
+    for name, theta in pops.items():
+        row = {}
+        for label, task, sub in (("analytic", analytic, envs), ("pybullet", pybullet, envs[:n_p])):
+            idx = np.arange(len(sub))
+            out, wall, cpu = timed(
+                lambda t=task, s=sub, i=idx, th=theta: t.run(th, 0 * i, i, s), repeat
+            )
+            steps = int((out["primitives"] >= 0).sum())
+            row[label] = {
+                "rollouts": len(sub),
+                "steps_per_rollout": round(steps / len(sub), 2),
+                "steps_per_s": round(steps / cpu, 1),
+                "rollouts_per_s": round(len(sub) / cpu, 1),
+                "cpu_s": round(cpu, 3),
+                "wall_s": round(wall, 3),
+            }
+        idx = np.arange(n_a)
+        out, wall, cpu = timed(lambda th=theta, i=idx: run_rollouts(th, 0 * i, i, scene), repeat)
+        steps = int(out["steps"])
+        row["kernel"] = {
+            "rollouts": n_a,
+            "steps_per_rollout": round(steps / n_a, 2),
+            "steps_per_s": round(steps / cpu, 1),
+            "rollouts_per_s": round(n_a / cpu, 1),
+            "cpu_s": round(cpu, 3),
+            "wall_s": round(wall, 3),
+        }
+        same = np.array_equal(
+            analytic.evaluate(theta, envs[:n_p]), pybullet.evaluate(theta, envs[:n_p])
+        )
+        row["ratio_steps_per_s"] = round(
+            row["analytic"]["steps_per_s"] / row["pybullet"]["steps_per_s"], 1
+        )
+        row["costs_identical"] = bool(same)
+        rows[name] = row
     pybullet.close()
+    report = {
+        "load_average": os.getloadavg(),
+        "repeat": repeat,
+        "stages_trained": stages(pops["trained"], scene, repeat),
+        "parse_ms_per_env": round(1000 * parse_cpu / max(1, n_a - 2), 2),
+        "packing_cpu_s": round(pack_cpu, 3),
+        "rollouts": rows,
+        "target_steps_per_s": 10_000,
+    }
     if args.json:
         print(json.dumps(report, indent=2))
         return
-    print_table(report)
-
-
-def print_table(report: dict) -> None:
-    """The benchmark as a table: per policy family, rollouts/s per backend and their ratio."""
-    targets = report["targets"]
+    print(f"load average {report['load_average'][0]:.2f} (numbers are upper bounds under load)")
+    print(f"parsing an environment (20 drawn meshes): {report['parse_ms_per_env']} ms CPU")
+    print(f"packing {n_a} parsed environments (once per list and task): {pack_cpu:.3f} s CPU")
+    st = report["stages_trained"]
     print(
-        f"{'policies':<10} {'backend':<10} {'rollouts/s':>11} {'steps/rollout':>14} {'target':>8}"
+        f"stages of the trained policy's {st['states']} steps: depth image {st['render_us']} µs, "
+        f"policy {st['policy_us']} µs per image (CPU)"
     )
-    for family, row in report["rollouts"].items():
-        for backend in ("analytic", "pybullet"):
+    print(f"each row: the fastest of {repeat} runs")
+    print(
+        f"{'policy':<10} {'backend':<9} {'rollouts':>8} {'steps/s':>9} {'rollouts/s':>11} "
+        f"{'steps/rollout':>14} {'CPU s':>8} {'wall s':>8}"
+    )
+    for name, row in rows.items():
+        for backend in ("analytic", "kernel", "pybullet"):
             r = row[backend]
-            target = targets[f"{backend}_rollouts_per_s"]
             print(
-                f"{family:<10} {backend:<10} {r['rollouts_per_s']:>11.1f} "
-                f"{r['steps_per_rollout']:>14.2f} {'>= ' + str(target):>8}"
+                f"{name:<10} {backend:<9} {r['rollouts']:>8} {r['steps_per_s']:>9.0f} "
+                f"{r['rollouts_per_s']:>11.1f} {r['steps_per_rollout']:>14.2f} {r['cpu_s']:>8.2f} "
+                f"{r['wall_s']:>8.2f}"
             )
-        same = "identical" if row["costs_identical_on_common_envs"] else "DIFFERENT"
-        print(
-            f"{family:<10} {'ratio':<10} {row['ratio_rollouts_per_s']:>10.1f}x "
-            f"{'':>14} {'>= ' + str(targets['ratio']) + 'x':>8}   costs {same}"
-        )
-    images = report["images"]
-    print(
-        f"depth images/s: analytic {images['analytic_images_per_s']:.0f}, pybullet "
-        f"{images['pybullet_images_per_s']:.0f} (raw TinyRenderer "
-        f"{images['pybullet_raw_tinyrenderer_images_per_s']:.0f}), ratio {images['ratio']:.1f}x"
-    )
+        same = "identical" if row["costs_identical"] else "DIFFERENT"
+        print(f"{name:<10} {'ratio':<9} {row['ratio_steps_per_s']:>8.1f}x   costs {same}")
 
 
 if __name__ == "__main__":

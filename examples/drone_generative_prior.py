@@ -2,23 +2,26 @@
 
     python examples/drone_generative_prior.py                      # laptop preset, ≤ 30 min
     python examples/drone_generative_prior.py --preset demo        # one generator setting, ~2 min
+    python examples/drone_generative_prior.py --preset paper       # Table I at N_O = 30, m = l = 50
     python examples/drone_generative_prior.py --preset paper --backend dask --scheduler tcp://...
 
 For every generative model D_gen (number of obstacles N_O) it trains m prior policies by
-evolution strategies on generated obstacle fields, freezes them, certifies the best posterior on
-N real environments (23 obstacles) for several N, and compares with the data-splitting baseline
-of Veer et al. (2020) on the same N. The same run is ``pac-certify run --task drone --preset
-laptop --out RUN``; the run folder's certificate.html holds the figure and the table. Re-running
-resumes.
+evolution strategies on generated obstacle fields (from the shipped base network of that N_O,
+trained on D_gen(N_O) only), freezes them, certifies the best posterior on N real environments
+(N_O = 23: the ceiling, two walls and 20 cylinders) for several N, and compares with the
+data-splitting baseline of Veer et al. (2020) on the same N. The same run is ``pac-certify run
+--task drone --preset laptop --out RUN``; the run folder's certificate.html holds the figure and
+the table. Re-running resumes.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 from collections import defaultdict
 
 import simulators
-from pac_certify import experiment_config, run_experiment
+from pac_certify import InvalidInputError, experiment_config, run_experiment
 
 
 def _pct(x: float | None) -> str:
@@ -27,6 +30,7 @@ def _pct(x: float | None) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", default="drone", help="a registered task (default: drone)")
     parser.add_argument("--preset", default="laptop", help="demo, smoke, laptop or paper")
     parser.add_argument("--out", default="runs/drone-generative-prior", help="run folder")
     parser.add_argument("--backend", choices=("serial", "process", "dask"))
@@ -35,7 +39,7 @@ def main() -> None:
     args = parser.parse_args()
 
     config = experiment_config(
-        "drone",
+        args.task,
         preset=args.preset,
         execution={"backend": args.backend, "workers": args.workers, "scheduler": args.scheduler},
         resolve=simulators.resolve_task,
@@ -75,4 +79,8 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except InvalidInputError as err:  # bad input: one line, exit 2 (as the CLI does)
+        print(f"error: {err}", file=sys.stderr)
+        raise SystemExit(2) from None

@@ -27,6 +27,11 @@ then holds with probability ≥ 1 − δ − δ′), ``certify.posterior_draws``
 draws per real environment for the bound) and ``certify.validation_draws`` (L′: per held-out
 environment, for validation).
 
+Bound families (``[certify] family``, point prior policies): ``""`` (default) lets ``certify``
+decide — ``"auto"`` when the task declares the values its cost can take (``Task.cost_grid``), else
+PAC-Bayes-kl alone; or a family name or list (``pac_certify.families``). The main certificate,
+every sweep cell and the data-splitting baseline use the same families and the task's grid.
+
 Algorithm A (``[prior] warm_start``): ``false`` (default) starts ES on every synthetic dataset
 from the task's initial parameters; ``true`` starts it from the task's warm start for that
 generator setting (``Task.warm_start(generator)``, e.g. a base network trained beforehand on
@@ -55,6 +60,7 @@ from typing import Any
 
 from .errors import InvalidInputError
 from .es import OPTIMIZERS, SELECTIONS
+from .families import AUTO, FAMILIES
 from .posterior import OBJECTIVES, SOLVERS
 
 if sys.version_info >= (3, 11):
@@ -74,7 +80,7 @@ __all__ = [
     "resolve_config",
 ]
 
-BACKENDS = ("serial", "process", "dask", "ray")
+BACKENDS = ("serial", "process", "dask")
 PRIOR_POLICIES = ("point", "gaussian")
 # keys that choose *where* the work runs; excluded from the run's identity hash
 EXECUTION_ONLY = ("backend", "workers", "scheduler")
@@ -104,6 +110,7 @@ DEFAULTS: dict[str, Any] = {
         "delta_prime": 0.001,
         "posterior_draws": 10,
         "validation_draws": 1,
+        "family": "",
     },
     "baseline": {"enabled": True, "prior_fraction": 0.5},
     "sweep": {"generator": {}, "n_envs": []},
@@ -161,6 +168,15 @@ def _choice(*choices: str):
     return check
 
 
+def _backend(value: Any, path: str, source: str) -> str:
+    if value == "ray":
+        raise InvalidInputError(
+            f"{_where(path, source)} = 'ray': ray is not supported; use dask (with "
+            "execution.scheduler = 'tcp://HOST:8786' for a cluster), or process on one machine"
+        )
+    return _choice(*BACKENDS)(value, path, source)
+
+
 def _str(value: Any, path: str, source: str) -> str:
     if not isinstance(value, str):
         raise InvalidInputError(
@@ -174,6 +190,26 @@ def _bool(value: Any, path: str, source: str) -> bool:
         raise InvalidInputError(
             f"{_where(path, source)} must be true or false, got {type(value).__name__} {value!r}"
         )
+    return value
+
+
+def _family(value: Any, path: str, source: str) -> str | list[str]:
+    """``certify.family``: "" (the default: "auto" when the task declares its cost grid, else
+    PAC-Bayes-kl alone, as ``certify`` decides), a family name, or a list of names."""
+    names = [value] if isinstance(value, str) else value
+    allowed = ("", *FAMILIES, AUTO) if isinstance(value, str) else (*FAMILIES, AUTO)
+    if not isinstance(names, list) or not names:
+        raise InvalidInputError(
+            f"{_where(path, source)} must be a bound family or a list of them "
+            f"({', '.join((*FAMILIES, AUTO))}), got {value!r}"
+        )
+    for i, name in enumerate(names):
+        if not isinstance(name, str) or name not in allowed:
+            where = path if isinstance(value, str) else f"{path}[{i}]"
+            raise InvalidInputError(
+                f"{_where(where, source)} must be one of {', '.join((*FAMILIES, AUTO))}; "
+                f"got {name!r}"
+            )
     return value
 
 
@@ -262,11 +298,12 @@ SCHEMA: dict[str, Any] = {
         "delta_prime": _float(0.0, 1.0, open_hi=True),
         "posterior_draws": _int(1, 100_000),
         "validation_draws": _int(1, 100_000),
+        "family": _family,
     },
     "baseline": {"enabled": _bool, "prior_fraction": _float(0.0, 1.0, open_hi=True)},
     "sweep": {"generator": _sweep_generator, "n_envs": _int_list(1)},
     "execution": {
-        "backend": _choice(*BACKENDS),
+        "backend": _backend,
         "workers": _int(0, 100_000),
         "scheduler": _str,
         "chunk_size": _int(1, 100_000_000),
@@ -490,6 +527,8 @@ def resolve_config(
 def load_toml(path: str | Path) -> dict[str, Any]:
     """Parse a TOML file; a syntax error becomes ``InvalidInputError`` naming the file."""
     path = Path(path)
+    if path.exists() and not path.is_file():
+        raise InvalidInputError(f"config file {str(path)!r} is not a regular file")
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError as exc:
@@ -500,6 +539,8 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InvalidInputError(f"{path}: invalid TOML: {exc}") from exc
+    except RecursionError as exc:  # tomllib recurses once per level of nested arrays/tables
+        raise InvalidInputError(f"{path}: invalid TOML: nested too deeply") from exc
 
 
 def parse_override(assignment: str) -> dict[str, Any]:

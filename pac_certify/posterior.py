@@ -33,9 +33,11 @@ import numpy as np
 from . import bounds
 from ._sums import sum_with_error
 from ._validate import (
+    as_scalar,
     check_choice,
     check_delta,
     check_in_unit_interval,
+    check_positive,
     check_positive_int,
     check_probability_vector,
 )
@@ -53,6 +55,7 @@ __all__ = [
 ]
 
 OBJECTIVES = ("kl", "quadratic", "mcallester")
+EXACT_OPTIONS = ("atol", "max_evaluations")  # solve_exact's tuning knobs (solver_options)
 SOLVERS = ("exact", "rep")
 XI_CHOICES = ("2sqrtn", "maurer")
 
@@ -116,14 +119,57 @@ class PosteriorResult:
         return [(int(i), float(self.q[i])) for i in order if self.q[i] > 0.0]
 
 
+def _ndim(costs: object) -> int:
+    try:
+        return int(np.ndim(costs))
+    except (TypeError, ValueError) as exc:  # ragged nested lists
+        raise InvalidInputError(
+            "costs must be an m×N matrix (rows of equal length) or a vector of m mean costs"
+        ) from exc
+
+
+def _checked_solver_options(options: object, solver: str) -> dict[str, Any]:
+    """``solver_options`` by name: the exact search's two, or Clarabel's settings (``rep``)."""
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise InvalidInputError(f"solver_options must be a mapping, got {type(options).__name__}")
+    if solver == "exact":
+        known: tuple[str, ...] = EXACT_OPTIONS
+    else:
+        import clarabel
+
+        settings = clarabel.DefaultSettings()
+        known = tuple(k for k in dir(settings) if not k.startswith("_") and k != "default")
+    unknown = [k for k in options if k not in known]
+    if unknown:
+        listed = ", ".join(known) if solver == "exact" else "the fields of clarabel.DefaultSettings"
+        raise InvalidInputError(
+            f"solver_options: {unknown[0]!r} is not an option of solver {solver!r} "
+            f"(known: {listed})"
+        )
+    out = dict(options)
+    if "atol" in out and solver == "exact":
+        out["atol"] = as_scalar(check_positive(out["atol"], "solver_options['atol']"), "atol")
+    if "max_evaluations" in out and solver == "exact":
+        name = "solver_options['max_evaluations']"
+        out["max_evaluations"] = int(
+            as_scalar(check_positive_int(out["max_evaluations"], name), name)
+        )
+    return out
+
+
 def _as_means(
     costs: object, n_envs: object
 ) -> tuple[np.ndarray, np.ndarray, int, CostMatrix | None]:
     """Per-policy mean costs (nearest) and their certified upper bounds, plus N."""
-    if isinstance(costs, CostMatrix) or np.ndim(costs) == 2:
+    if isinstance(costs, CostMatrix) or _ndim(costs) == 2:
         matrix = as_cost_matrix(costs)
         n = matrix.n_envs
-        if n_envs is not None and int(check_positive_int(n_envs, "n_envs")) != n:
+        if (
+            n_envs is not None
+            and int(as_scalar(check_positive_int(n_envs, "n_envs"), "n_envs")) != n
+        ):
             raise InvalidInputError(
                 f"n_envs={n_envs!r} disagrees with the cost matrix's {n} columns"
             )
@@ -143,7 +189,7 @@ def _as_means(
             "environments each mean was computed on), or pass the m×N matrix"
         )
     means = check_in_unit_interval(costs, "costs")
-    return means, means, int(check_positive_int(n_envs, "n_envs")), None
+    return means, means, int(as_scalar(check_positive_int(n_envs, "n_envs"), "n_envs")), None
 
 
 def certified_emp_cost(q: np.ndarray, means_upper: np.ndarray) -> float | np.ndarray:
@@ -201,11 +247,26 @@ def optimize_posterior(
     solver_options:
         For ``"rep"``: passed to CVXPY's ``Problem.solve`` (e.g. Clarabel tolerances). For
         ``"exact"``: the search's ``atol`` and ``max_evaluations``.
+
+    Returns
+    -------
+    PosteriorResult
+        q, the bound of ``objective`` at q (and every kind in ``bounds``), the empirical cost and
+        the KL (both rounded up), the solver's status.
+
+    Examples
+    --------
+    >>> import numpy as np, pac_certify
+    >>> costs = np.random.default_rng(0).binomial(1, 0.2, size=(10, 500)).astype(float)
+    >>> res = pac_certify.optimize_posterior(costs, delta=0.01)
+    >>> f"{res.bound:.4f}", res.status, res.top_policies(1)[0][0]
+    ('0.2496', 'optimal', 7)
     """
     objective = check_choice(objective, "objective", OBJECTIVES)
     solver = check_choice(solver, "solver", SOLVERS)
     xi = check_choice(xi, "xi", XI_CHOICES)
-    delta = float(check_delta(delta))
+    delta = as_scalar(check_delta(delta), "delta")
+    options = _checked_solver_options(solver_options, solver)
     means, means_upper, n, _ = _as_means(costs, n_envs)
     if means.ndim != 1:
         raise InvalidInputError(f"costs must describe m policies, got shape {means.shape}")
@@ -219,7 +280,6 @@ def optimize_posterior(
         return np.asarray(bound_fn(np.clip(emp, 0.0, 1.0), kl, n, delta, xi=xi), dtype=float)
 
     start = time.perf_counter()
-    options = dict(solver_options or {})
     if solver == "exact":
         from .gibbs import solve_exact
 
@@ -231,7 +291,14 @@ def optimize_posterior(
     else:
         from .rep import solve_rep
 
-        rep = solve_rep(means, q0, f, bounds.kl_categorical, solver_options=options)
+        try:
+            rep = solve_rep(means, q0, f, bounds.kl_categorical, solver_options=options)
+        except (TypeError, ValueError, OverflowError) as exc:
+            if not options or isinstance(exc, InvalidInputError):
+                raise
+            raise InvalidInputError(
+                f"solver_options {options!r} refused by Clarabel: {exc}"
+            ) from exc
         q, iterations, temperature = rep.q, rep.iterations, None
         status = "optimal" if rep.search.converged else "not certified optimal"
         gap = rep.search.gap
@@ -251,24 +318,31 @@ def posterior_at(
     delta: float,
     objective: str = "kl",
     xi: str = "2sqrtn",
+    as_given: bool = False,
 ) -> PosteriorResult:
     """Every PAC-Bayes-kl-family number certified by a *given* posterior q (no optimisation).
 
     The PAC-Bayes-kl inequality holds simultaneously for every q, so this is as valid as the
     optimum — e.g. for the posterior another bound family chose. ``solver`` is ``"given"``.
+    ``as_given=True`` takes q exactly as given (validated, not renormalised): for the q a
+    certificate records, the numbers bitwise as ``optimize_posterior`` reported them (how
+    ``verify`` re-derives a certificate's bounds, whatever solver made it).
     """
     objective = check_choice(objective, "objective", OBJECTIVES)
     xi = check_choice(xi, "xi", XI_CHOICES)
-    delta = float(check_delta(delta))
+    delta = as_scalar(check_delta(delta), "delta")
     _, means_upper, n, _ = _as_means(costs, None)
     m = means_upper.size
     q0 = (
         np.full(m, 1.0 / m) if prior is None else check_probability_vector(prior, "prior", length=m)
     )
-    q = check_probability_vector(q, "q", length=m)
+    weights = check_probability_vector(q, "q", length=m)
+    if as_given:
+        weights = np.array(q, dtype=np.float64)  # the numbers the certificate records
     return _certify_q(
-        q, q0, means_upper, n, delta, objective, xi, "given", "given", 0, 0.0, None, 0.0, {}
-    )
+        weights, q0, means_upper, n, delta, objective, xi, "given", "given", 0, 0.0, None, 0.0,
+        {}, renormalise=not as_given,
+    )  # fmt: skip
 
 
 def _certify_q(
@@ -286,10 +360,17 @@ def _certify_q(
     temperature: float | None,
     gap: float,
     info: Mapping[str, Any],
+    *,
+    renormalise: bool = True,
 ) -> PosteriorResult:
-    """Recompute every reported number from q alone (the solver's own values are discarded)."""
-    q = np.clip(np.asarray(q, dtype=np.float64), 0.0, None)
-    q = q / float(np.sum(q))
+    """Recompute every reported number from q alone (the solver's own values are discarded).
+
+    A solver's q is clipped to ≥ 0 and renormalised first; ``renormalise=False`` takes q as
+    given (``posterior_at(..., as_given=True)``: the numbers of a recorded q).
+    """
+    if renormalise:
+        q = np.clip(np.asarray(q, dtype=np.float64), 0.0, None)
+        q = q / float(np.sum(q))
     q.setflags(write=False)
     emp = certified_emp_cost(q, means_upper)
     kl = float(bounds.kl_categorical(q, q0))

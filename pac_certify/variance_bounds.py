@@ -46,6 +46,7 @@ from ._bound_base import (
 )
 from ._sums import UNIT_ROUNDOFF, sum_with_error
 from ._validate import (
+    as_scalar,
     check_choice,
     check_delta,
     check_in_unit_interval,
@@ -96,7 +97,7 @@ def check_cost_grid(grid: ArrayLike, name: str = "cost_grid") -> np.ndarray:
 
 def uniform_cost_grid(levels: int) -> np.ndarray:
     """The grid {0, 1/L, 2/L, …, 1} of a cost with L + 1 levels (e.g. the drone's 1 − k/12)."""
-    count = int(check_positive_int(levels, "levels"))
+    count = int(as_scalar(check_positive_int(levels, "levels"), "levels"))
     return np.arange(count + 1, dtype=np.float64) / count
 
 

@@ -56,6 +56,12 @@ _BUILTIN_TASKS: tuple[tuple[str, str, str | None, str], ...] = (
         "vision-based quadrotor navigation through obstacle fields (paper §V-A)",
     ),
     (
+        "drone_paper",
+        "simulators.drone.task:make_drone_paper",
+        None,
+        "deprecated name of 'drone' (the original code's world is now the drone task)",
+    ),
+    (
         "toy",
         "simulators.toy:ToyTask",
         None,

@@ -1,10 +1,12 @@
-"""``pac-certify export-mugs OUT_DIR [--n 10]``: write the grasp task's procedural mugs as OBJ.
+"""``pac-certify export-mugs OUT_DIR [--n 10] [--force]``: the grasp task's mugs as OBJ files.
 
 The mugs are the grasp task's shipped "real" set (``simulators.grasp``, procedural set
 ``procedural-v2``): mug i is a pure function of i. The files are in metres, z up, each mug standing
 on z = 0; open them in any mesh viewer, or use them as the template for a folder of your own
 meshes (``task_params.real = "meshes"``). The plugin is reached lazily through the simulator
 registry; without its dependencies the command exits with status 2 naming the extra to install.
+At most 10000 mugs are written (``simulators.grasp.export.MAX_EXPORT``), and an existing mug file
+is never replaced without ``--force``.
 """
 
 from __future__ import annotations

@@ -36,7 +36,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--preset", help="named preset of the task, e.g. smoke, laptop, paper")
     parser.add_argument("--out", required=True, help="run folder (created, or resumed)")
     parser.add_argument(
-        "--backend", choices=("serial", "process", "dask", "ray"), help="default: process"
+        "--backend",
+        metavar="{serial,process,dask}",
+        help="where the units run (default: process); ray is not supported",
     )
     parser.add_argument("--workers", type=int, help="worker processes (0 = all cores)")
     parser.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://HOST:8786")
@@ -47,6 +49,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=[],
         metavar="KEY=VALUE",
         help="override one config key, e.g. --set prior.m=10 (repeatable)",
+    )
+    parser.add_argument(
+        "--until",
+        choices=("prior",),
+        help="stop once the prior is frozen, before any real environment is drawn: commit to "
+        "it (pac-certify commit-prior RUN), hand the commitment to the auditor, then run the "
+        "same command without --until to resume",
     )
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.add_argument("--quiet", action="store_true", help="no progress output")
@@ -76,9 +85,18 @@ def run(args: argparse.Namespace) -> int:
             resolve=simulators.resolve_task,
             progress=progress,
             log=progress.log,
+            until=args.until,
         )
     finally:
         progress.close()
+    if args.until == "prior":
+        print(
+            f"prior frozen in {args.out} (prior/index.json, {len(result['points'])} generator "
+            f"point(s)); no real environment drawn yet. Commit to it: pac-certify commit-prior "
+            f"{args.out} --key KEY --out commitment.json; then run this command again without "
+            "--until to resume"
+        )
+        return 0
     documents = render_documents(result.certificate, Path(args.out))
     elapsed = time.perf_counter() - start
     summary = result.summary() | {"elapsed": elapsed, "documents": [str(p) for p in documents]}
@@ -90,6 +108,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _print_summary(s: dict[str, Any]) -> None:
+    from ..certificate import confidence_text
+
     docs = ", ".join(Path(p).name for p in s.get("documents", []))
     print(
         f"run folder:     {s['run_dir']}  (certificate.json, costs.npy, result.json"
@@ -108,10 +128,7 @@ def _print_summary(s: dict[str, Any]) -> None:
         f"bound:          B = {fmt_directed(s['bound'], 4, 'up')}  ({s['bound_kind']}, "
         f"{confidence}, N = {s['n_envs']}, m = {s['m']})"
     )
-    print(
-        f"confidence:     {fmt_directed(1.0 - s['delta'], 6, 'down')} "
-        f"(prior policies: {s['prior_policy']})"
-    )
+    print(f"confidence:     {confidence_text(s['delta'])} (prior policies: {s['prior_policy']})")
     print(f"empirical cost: {fmt(s['emp_cost'], 4)}  KL(q‖q0) = {fmt(s['kl'], 4)}")
     if s["test_cost"] is not None:
         print(
@@ -119,9 +136,11 @@ def _print_summary(s: dict[str, Any]) -> None:
             f"(untrained policy: {fmt(s['initial_test_cost'], 4)})"
         )
     if s["baseline_bound"] is not None:
+        held_out = s["baseline_test_cost"]
         print(
-            f"baseline:       B = {fmt_directed(s['baseline_bound'], 4, 'up')}, held-out "
-            f"{fmt(s['baseline_test_cost'], 4)} (data splitting, Veer et al. 2020, same N)"
+            f"baseline:       B = {fmt_directed(s['baseline_bound'], 4, 'up')}"
+            + ("" if held_out is None else f", held-out {fmt(held_out, 4)}")
+            + " (data splitting, Veer et al. 2020, same N)"
         )
     if s.get("figures"):
         print(f"figures:        {', '.join(s['figures'])}")

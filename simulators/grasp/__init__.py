@@ -11,8 +11,7 @@ draws them. Importing this package imports PyBullet and trimesh (the ``sim`` ext
 
 from __future__ import annotations
 
-import pybullet  # noqa: F401  (fail here, at import, when the `sim` extra is missing)
-import trimesh  # noqa: F401
+import trimesh  # noqa: F401  (fail here without the `sim` extra; pybullet: .task -> .scene)
 
 __all__ = ["GraspTask", "export_mugs"]
 

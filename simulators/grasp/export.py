@@ -13,6 +13,7 @@ from .mugs import MUG_SET, mug
 
 __all__ = ["MAX_EXPORT", "export_mugs", "write_obj"]
 
+#: most mugs one export writes (the file names have four digits; ~80 kB and ~12 ms each)
 MAX_EXPORT = 10_000
 
 
@@ -29,24 +30,23 @@ def export_mugs(out_dir: str | os.PathLike, n: int = 500, *, overwrite: bool = F
 
     Units are metres, z is up, the mug stands on z = 0 with its handle towards +x. Returns the
     paths written. The files load back with ``meshes.load_mesh`` (and in any mesh viewer).
-    ``n`` is at most ``MAX_EXPORT``; an existing file is never replaced unless ``overwrite``
-    (checked for every file before the first is written, so a refusal writes nothing). Each file
-    is written atomically.
+
+    ``n`` is at most ``MAX_EXPORT``. A file that exists already is never replaced unless
+    ``overwrite`` (the CLI's ``--force``): every name is checked before the first file is written,
+    so a refusal writes nothing. Each file is written atomically (no half-written mug).
     """
     count = int(check_positive_int(n, "n"))
     if count > MAX_EXPORT:
-        raise InvalidInputError(
-            f"n must be at most {MAX_EXPORT} (the mug set's file names have 4 digits), got {count}"
-        )
+        raise InvalidInputError(f"n must be at most {MAX_EXPORT} mugs, got {count}")
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise InvalidInputError(f"out_dir {str(out)!r} exists and is not a directory")
-    paths = [out / f"mug-{i:04d}.obj" for i in range(count)]
+    paths = [out / f"mug-{i:04d}.obj" for i in range(count)]  # mugs.mug(i).name + ".obj"
     existing = [p for p in paths if p.exists()]
     if existing and not overwrite:
         raise InvalidInputError(
-            f"out_dir {str(out)!r} already holds {len(existing)} of the files to write (first: "
-            f"{existing[0].name}); choose another folder or pass overwrite (--force)"
+            f"out_dir {str(out)!r} already holds {len(existing)} of the {count} files to write "
+            f"(first: {existing[0].name}); choose another folder, or replace them (--force)"
         )
     out.mkdir(parents=True, exist_ok=True)
     for i, path in enumerate(paths):

@@ -31,8 +31,11 @@ import os
 from pathlib import Path
 
 import numpy as np
-import pybullet as pb
 import pybullet_data
+
+from .._pybullet import import_pybullet
+
+pb = import_pybullet()
 
 __all__ = ["FINGER_OPEN", "ROBOTS", "FloatingHand", "PandaArm"]
 

@@ -49,12 +49,14 @@ from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as pb
 from scipy.spatial import ConvexHull
 
+from .._pybullet import import_pybullet
 from .camera import DepthCamera
 from .robot import ROBOTS
 from .shapes import ObjectGeometry
+
+pb = import_pybullet()
 
 __all__ = ["EpisodeSettings", "Grasp", "GraspOutcome", "GraspScene"]
 
