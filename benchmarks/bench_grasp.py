@@ -16,8 +16,11 @@ loaded machine inflates the wall column, not the CPU one. Rows:
   480 Hz too; the ratio is its CPU time over the default's;
 - camera render, network encoding and decoding alone; V-HACD build vs cache hit;
 - ``--fidelity N``: on N random grasps near the planner's (cylinders and mugs), how often the
-  default episode's outcome equals the reference's, the full Panda arm's (``robot="arm"``), and
-  the reference's own when the grasp moves by 0.1 mm (the contact physics' sensitivity).
+  outcome equals the reference's (agreements, optimistic and pessimistic errors, and which of the
+  reference's outcomes — success, rim landing, miss, slip or drop — the disagreements were) for
+  the speed levers added one by one (``FIDELITY_RUNS``; the last is the default), the full Panda
+  arm (``robot="arm"``), and the reference's own when the grasp moves by 0.1 mm (the contact
+  physics' sensitivity).
 """
 
 from __future__ import annotations
@@ -27,6 +30,8 @@ import json
 import math
 import tempfile
 import time
+from collections import Counter
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +42,16 @@ from simulators.grasp.network import LATENT_DIM
 from simulators.grasp.policy import observe
 from simulators.grasp.scene import EpisodeSettings, Grasp, GraspScene
 
-REFERENCE = EpisodeSettings(time_step=1 / 480, solver_iterations=100, hold_time_step=None)
+#: every step simulated: no kinematic free-space motion, no early end of a decided failure, the
+#: object awake from the close on
+REFERENCE = EpisodeSettings(
+    time_step=1 / 480,
+    solver_iterations=100,
+    hold_time_step=None,
+    kinematic_free_space=False,
+    stop_when_decided=False,
+    sleep_until_touched=False,
+)
 
 
 class Clock:
@@ -111,14 +125,17 @@ def _grasps(n: int, seed: int):
     return rows
 
 
-def _outcomes(scene: GraspScene, rows, shift: float = 0.0) -> tuple[np.ndarray, Clock]:
-    out = []
-    with Clock() as clock:
-        for g, key, (x, y, yaw), grasp in rows:
-            scene.place_object(key, g, x, y, yaw)
-            moved = Grasp(grasp.x + shift, grasp.y, grasp.height, grasp.yaw)
-            out.append(scene.execute(moved, g.top_height).success)
-    return np.array(out), clock
+def _outcomes(scene: GraspScene, rows, shift: float = 0.0) -> tuple[list, Clock]:
+    """Outcomes of ``rows``; the clock times ``execute`` alone (not placing the object)."""
+    out, cpu, wall = [], 0.0, 0.0
+    for g, key, (x, y, yaw), grasp in rows:
+        scene.place_object(key, g, x, y, yaw)
+        moved = Grasp(grasp.x + shift, grasp.y, grasp.height, grasp.yaw)
+        with Clock() as clock:
+            out.append(scene.execute(moved, g.top_height))
+        cpu, wall = cpu + clock.cpu, wall + clock.wall
+    clock.cpu, clock.wall = cpu, wall
+    return out, clock
 
 
 def bench_reference_episode(n: int) -> dict:
@@ -126,8 +143,6 @@ def bench_reference_episode(n: int) -> dict:
     result = {}
     for label, settings in (("default", EpisodeSettings()), ("reference", REFERENCE)):
         scene = GraspScene(settings=settings)
-        for g, key, *_ in rows:
-            scene._shape_ids(key, g)  # shapes built outside the timing
         _, clock = _outcomes(scene, rows)
         scene.close()
         result[label] = {"cpu_ms": 1e3 * clock.cpu / n, "wall_ms": 1e3 * clock.wall / n}
@@ -135,25 +150,66 @@ def bench_reference_episode(n: int) -> dict:
     return result
 
 
+#: the speed levers, added one by one to the settings of before (issue 11's first episode)
+_ALL_OFF = EpisodeSettings(
+    kinematic_free_space=False, stop_when_decided=False, sleep_until_touched=False
+)
+FIDELITY_RUNS = (
+    ("no levers", _ALL_OFF, "hand", 0.0),
+    ("+ kinematic free space", replace(_ALL_OFF, kinematic_free_space=True), "hand", 0.0),
+    (
+        "+ decided failures end",
+        replace(_ALL_OFF, kinematic_free_space=True, stop_when_decided=True),
+        "hand",
+        0.0,
+    ),
+    ("+ asleep until touched (default)", EpisodeSettings(), "hand", 0.0),
+    ("reference moved 0.1 mm", REFERENCE, "hand", 1e-4),
+    ("arm", EpisodeSettings(), "arm", 0.0),
+)
+
+
+def _kind(outcome) -> str:
+    """What happened in an episode: success, rim landing, miss (closed on nothing), slip/drop."""
+    if outcome.success:
+        return "success"
+    if outcome.guarded_stop:
+        return "rim landing"
+    if outcome.opening < 0.002:
+        return "miss"
+    return "slip or drop"
+
+
 def bench_fidelity(n: int) -> dict:
     rows = _grasps(n, seed=7)
-    runs = {}
-    for label, settings, robot, shift in (
-        ("default", EpisodeSettings(), "hand", 0.0),
-        ("reference", REFERENCE, "hand", 0.0),
-        ("reference moved 0.1 mm", REFERENCE, "hand", 1e-4),
-        ("arm", EpisodeSettings(), "arm", 0.0),
-    ):
+    scene = GraspScene(settings=REFERENCE)
+    reference, clock = _outcomes(scene, rows)
+    scene.close()
+    ref = np.array([o.success for o in reference])
+    kinds = [_kind(o) for o in reference]
+    runs = {"reference": {"cpu_ms": 1e3 * clock.cpu / n}}
+    for label, settings, robot, shift in FIDELITY_RUNS:
         scene = GraspScene(settings=settings, robot=robot)
-        runs[label], _ = _outcomes(scene, rows, shift)
+        outcomes, clock = _outcomes(scene, rows, shift)
+        phases = {k: 1e3 * v / n for k, v in scene.phase_seconds.items()}
         scene.close()
-    ref = runs["reference"]
+        ok = np.array([o.success for o in outcomes])
+        runs[label] = {
+            "cpu_ms": 1e3 * clock.cpu / n,
+            "phases_cpu_ms": phases,
+            "success": float(ok.mean()),
+            "agree": int((ok == ref).sum()),
+            "optimistic": int((ok & ~ref).sum()),  # succeeds where the reference fails
+            "pessimistic": int((ref & ~ok).sum()),
+            "disagree_by_reference_kind": dict(
+                Counter(k for k, a, b in zip(kinds, ok, ref, strict=True) if a != b)
+            ),
+        }
     return {
         "n": n,
-        "success": {k: float(v.mean()) for k, v in runs.items()},
-        "agreement_with_reference": {k: float((v == ref).mean()) for k, v in runs.items()},
-        "default_only_success": int((runs["default"] & ~ref).sum()),
-        "reference_only_success": int((ref & ~runs["default"]).sum()),
+        "reference_success": float(ref.mean()),
+        "reference_kinds": dict(Counter(kinds)),
+        "runs": runs,
     }
 
 
@@ -236,13 +292,22 @@ def main() -> None:
     )
     if "fidelity" in result:
         f = result["fidelity"]
-        agree = ", ".join(f"{k} {100 * a:.1f}%" for k, a in f["agreement_with_reference"].items())
-        success = ", ".join(f"{k} {100 * a:.1f}%" for k, a in f["success"].items())
-        print(f"fidelity  : n={f['n']}: agreement with the reference: {agree}")
+        kinds = ", ".join(f"{k} {v}" for k, v in sorted(f["reference_kinds"].items()))
+        print(f"fidelity  : {f['n']} grasps; the reference's outcomes: {kinds}")
         print(
-            f"{'':10s} success: {success}; default-only successes {f['default_only_success']}, "
-            f"reference-only {f['reference_only_success']}"
+            f"{'':10s} {'episode':34s} {'CPU ms':>7s} {'agree':>7s} {'optim.':>7s} "
+            f"{'pessim.':>7s}  physics CPU ms; disagreements by the reference's outcome"
         )
+        for label, r in f["runs"].items():
+            if label == "reference":
+                print(f"{'':10s} {label:34s} {r['cpu_ms']:7.1f}")
+                continue
+            phases = ", ".join(f"{k} {v:.1f}" for k, v in r["phases_cpu_ms"].items())
+            by = ", ".join(f"{k} {v}" for k, v in sorted(r["disagree_by_reference_kind"].items()))
+            print(
+                f"{'':10s} {label:34s} {r['cpu_ms']:7.1f} {r['agree']:7d} {r['optimistic']:7d} "
+                f"{r['pessimistic']:7d}  {phases}; {by or '-'}"
+            )
 
 
 if __name__ == "__main__":

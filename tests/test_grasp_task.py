@@ -97,6 +97,82 @@ def test_the_gripper_starts_in_free_space_and_descends(scene):
     assert outcome.grasp_height > tallest.top_height - 0.01
 
 
+@pytest.fixture(scope="module")
+def full_scene():
+    """Every step simulated: the speed levers of ``EpisodeSettings`` off."""
+    s = GraspScene(
+        settings=EpisodeSettings(
+            kinematic_free_space=False, stop_when_decided=False, sleep_until_touched=False
+        )
+    )
+    yield s
+    s.close()
+
+
+def test_the_speed_levers_keep_the_outcome_of_every_kind_of_episode(scene, full_scene):
+    """A success, a miss, a landing above the rim and a slip end as in the fully simulated
+    episode; a decided failure stops early, a success simulates the whole lift and hold."""
+    from dataclasses import replace
+
+    slippery = replace(TYPICAL, friction=0.02)
+    cases = {
+        "success": {},
+        "miss": {"dx": 0.1},
+        "above the rim": {"depth": -0.01},
+        "slip": {"geometry": slippery, "key": "slippery"},
+    }
+    s = scene.settings
+    for name, kw in cases.items():
+        fast, full = _pinch(scene, **kw), _pinch(full_scene, **kw)
+        assert fast.success == full.success == (name == "success"), name
+        assert fast.on_table == full.on_table, name
+        assert fast.steps < full.steps, name  # the free-space approach is not simulated
+        if name == "success":
+            assert fast.steps > round(s.lift_time / s.time_step) + round(
+                s.hold_time / s.hold_time_step
+            )
+            assert fast.object_bottom == pytest.approx(full.object_bottom, abs=0.005)
+    # a miss is decided once the hand has risen out of reach, during the lift: the hold is not
+    # simulated
+    miss, full_miss = _pinch(scene, dx=0.1), _pinch(full_scene, dx=0.1)
+    assert full_miss.steps - miss.steps > round(s.hold_time / s.hold_time_step)
+
+
+def test_free_space_steps_end_out_of_reach_of_the_object(scene):
+    """The kinematically followed part of a descent ends with the gripper's lowest point more
+    than the clearance above the object's bounding box; the steps after it are simulated."""
+    s = scene.settings
+    scene.place_object("typical", TYPICAL, 0.5, 0.0, 0.3)
+    scene.robot.start(0.5, 0.0, s.start_height, 0.0)
+    from simulators.grasp.scene import pb
+
+    pb.performCollisionDetection(physicsClientId=scene.client)
+    below_tip = scene.robot.tip_height() - scene._gripper_bottom()
+    n = 100
+    z_from, z_to = s.start_height, 0.0
+    free = scene._free_steps(z_from, z_to, n)
+    assert 0 < free < n
+    top = pb.getAABB(scene._object, -1, physicsClientId=scene.client)[1][2]
+    end_of_free = z_from - free * (z_from - z_to) / n
+    assert end_of_free - below_tip > top + s.free_space_clearance
+    after = z_from - (free + 1) * (z_from - z_to) / n  # one more step could be within reach
+    assert after - below_tip <= top + s.free_space_clearance + 1e-9
+
+
+def test_failure_is_certain_only_out_of_the_grippers_reach(scene):
+    """An object standing on the table is a certain failure with the hand parked 1 m up, not
+    with the hand just above it (it could still be grasped), nor when it is held aloft."""
+    scene.place_object("typical", TYPICAL, 0.5, 0.0, 0.3)
+    assert scene._failure_certain()  # place_object parks the hand
+    scene.robot.start(0.5, 0.0, TYPICAL.top_height + 0.03, 0.0)
+    from simulators.grasp.scene import pb
+
+    pb.performCollisionDetection(physicsClientId=scene.client)
+    assert not scene._failure_certain()
+    held = _pinch(scene)
+    assert held.success and not scene._failure_certain()
+
+
 def test_depth_image_sees_the_object_and_not_the_gripper(scene):
     cam = scene.camera
     assert cam.crop_fraction == pytest.approx(0.256 / 1.4)  # crop of the 90° image from 0.7 m

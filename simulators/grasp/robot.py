@@ -199,6 +199,14 @@ class FloatingHand(_Gripper):
         pb.changeConstraint(self._hold, maxForce=self.MAX_FORCE, **c)
         self._couple_fingers()
 
+    def place(self, x: float, y: float, tip: float, yaw: float, vz: float) -> None:
+        """Put the hand where its controller has brought it, moving down at ``vz`` m/s (the
+        fingers open and at rest, the controller's target there): free-space motion skipped."""
+        c = {"physicsClientId": self.client}
+        pb.resetBasePositionAndOrientation(self.body, [x, y, tip + TIP_BELOW_HAND], _down(yaw), **c)
+        pb.resetBaseVelocity(self.body, [0.0, 0.0, vz], [0.0, 0.0, 0.0], **c)
+        self.move_to(x, y, tip, yaw)
+
     def move_to(self, x: float, y: float, tip: float, yaw: float) -> None:
         pb.changeConstraint(
             self._hold,
@@ -302,6 +310,13 @@ class PandaArm(_Gripper):
         self._set_joints(q)
         self._reset_fingers()
         self._couple_fingers()
+
+    def place(self, x: float, y: float, tip: float, yaw: float, vz: float) -> None:
+        """The arm at rest at that pose (its joint velocities are not set: ``vz`` is ignored)."""
+        del vz
+        q = self._ik(x, y, tip, yaw)
+        self._seed = q
+        self._set_joints(q)
 
     def move_to(self, x: float, y: float, tip: float, yaw: float) -> None:
         q = self._ik(x, y, tip, yaw)

@@ -89,6 +89,21 @@ class EpisodeSettings:
     #: the static hold runs at this coarser step (None: ``time_step``): on 100 random grasps the
     #: outcomes were identical to holding at 120 Hz (``bench_grasp.py --fidelity``)
     hold_time_step: float | None = 1.0 / 60.0
+    #: solver iterations during the hold (None: ``solver_iterations``)
+    hold_solver_iterations: int | None = None
+    #: while no contact is possible (the gripper's bounding box above the object's and the
+    #: table's by more than ``free_space_clearance`` plus a step's travel), the hand follows its
+    #: controlled path kinematically instead of being simulated (see ``_guarded_move``)
+    kinematic_free_space: bool = True
+    free_space_clearance: float = 0.01
+    #: end the lift or the hold early once failure is certain (``GraspScene._failure_certain``:
+    #: the gripper out of the object's reach and the object unable to rise to success_height),
+    #: checked every ``decide_every`` steps; a grasp that can still succeed is simulated to the end
+    stop_when_decided: bool = True
+    #: the untouched object sleeps through the close too (a finger touching it wakes it)
+    sleep_until_touched: bool = True
+    decide_every: int = 6
+    decide_margin: float = 0.02  # m added to every reach bound (penetration recovery's energy)
     success_height: float = 0.08  # lowest point of the object at the end, above the table
 
     def steps(self, seconds: float) -> int:
@@ -261,6 +276,10 @@ class GraspScene:
         pb.changeDynamics(self._object, -1, activationState=pb.ACTIVATION_STATE_SLEEP, **c)
         self._geometry = geometry
         self._hull_points = np.vstack(geometry.convex_parts)
+        #: the farthest a point of the object is from its centre of mass
+        self._reach = float(
+            np.linalg.norm(self._hull_points - np.asarray(geometry.center_of_mass), axis=1).max()
+        )
         return self._object
 
     def remove_object(self) -> None:
@@ -312,14 +331,24 @@ class GraspScene:
         impulse of a finger brushing over a rim (m·v, the same at any time step) is spread over
         it instead of being read as m·v/dt.
 
-        Returns (fingertip height where the move ended, stopped on contact, steps).
+        While ``kinematic_free_space`` and no contact is possible yet (``_free_steps``), the hand
+        follows the same path without being simulated: it is put where the path has brought it,
+        moving at its speed, and simulated from there.
+
+        Returns (fingertip height where the move ended, stopped on contact, steps simulated).
         """
         if z_to >= z_from:
             return z_from, False, 0
         s, c = self.settings, self._kw
         n = max(1, math.ceil((z_from - z_to) / (speed * s.time_step) - 1e-9))
         window = [0.0] * s.steps(s.guard_window)
-        for i in range(n):
+        first = 0
+        if s.kinematic_free_space:
+            first = self._free_steps(z_from, z_to, n)
+            if first:
+                z = z_from + first / n * (z_to - z_from)
+                self.robot.place(x, y, z, yaw, -(z_from - z_to) / (n * s.time_step))
+        for i in range(first, n):
             z = z_from + (i + 1) / n * (z_to - z_from)
             self.robot.move_to(x, y, z, yaw)
             pb.stepSimulation(**c)
@@ -327,8 +356,49 @@ class GraspScene:
             if math.fsum(window) > s.guard_force * len(window):
                 here = self.robot.tip_height()
                 self.robot.move_to(x, y, here, yaw)  # stop where it is
-                return here, True, i + 1
-        return z_to, False, n
+                return here, True, i + 1 - first
+        return z_to, False, n - first
+
+    def _free_steps(self, z_from: float, z_to: float, n: int) -> int:
+        """How many of the ``n`` steps of a move from ``z_from`` to ``z_to`` begin and end with
+        the gripper's bounding box more than ``free_space_clearance`` above the object's and the
+        table's (bounding boxes as Bullet's broadphase sees them, collision margins included):
+        no contact can occur in them, so following the path kinematically is the same motion."""
+        below_tip = self.robot.tip_height() - self._gripper_bottom()  # lowest point under tips
+        top = max(pb.getAABB(self._object, -1, **self._kw)[1][2], 0.0)
+        floor = top + self.settings.free_space_clearance + below_tip
+        travel = (z_from - z_to) / n
+        # step i (0-based) moves the tips from z_from - i·travel to z_from - (i + 1)·travel
+        return max(0, min(n, math.floor((z_from - floor) / travel - 1e-9)))
+
+    def _gripper_bottom(self) -> float:
+        """Lowest point of the gripper's bounding boxes (collision margins included), m."""
+        c = self._kw
+        body = self.robot.body
+        return min(
+            pb.getAABB(body, link, **c)[0][2] for link in range(-1, pb.getNumJoints(body, **c))
+        )
+
+    def _failure_certain(self) -> bool:
+        """True when, with the gripper only rising or still from now on, the episode must fail.
+
+        By energy (gravity is the only force that can act on the object while the gripper does
+        not touch it; contacts with the table only take energy away), the object's centre of mass
+        can rise at most E_kin / (m g) above its height h; every point of the object stays within
+        ``_reach`` r of it. So if h + E_kin / (m g) + margin < ``success_height`` the object can
+        never end with its lowest point there (the centre of mass lies above the lowest point),
+        and if the gripper's lowest point is above h + E_kin / (m g) + margin + r the gripper can
+        never touch it again to change that. ``decide_margin`` covers the energy Bullet's
+        penetration recovery may add.
+        """
+        c, s, g = self._kw, self.settings, self._geometry
+        com, _ = pb.getBasePositionAndOrientation(self._object, **c)
+        v, w = pb.getBaseVelocity(self._object, **c)
+        kinetic = 0.5 * g.mass * float(np.dot(v, v)) + 0.5 * max(g.inertia_diagonal) * float(
+            np.dot(w, w)
+        )
+        ceiling = com[2] + kinetic / (g.mass * GRAVITY) + s.decide_margin
+        return ceiling < s.success_height and self._gripper_bottom() > ceiling + self._reach
 
     def execute(self, grasp: Grasp, observed_top: float) -> GraspOutcome:
         """Run the episode for ``grasp``; ``observed_top`` is the object's top as the camera saw
@@ -363,9 +433,10 @@ class GraspScene:
         lap("approach")
         # the object is awake if the gripper touched it; from now on it must never sleep (a
         # sleeping body would hide a slow slip)
-        pb.changeDynamics(
-            self._object, -1, activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING, **c
-        )
+        if not s.sleep_until_touched:
+            pb.changeDynamics(
+                self._object, -1, activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING, **c
+            )
         robot.drive_fingers(0.0, s.grip_force)
         still = 0
         for _ in range(s.steps(s.close_time)):
@@ -375,24 +446,36 @@ class GraspScene:
             if still >= s.still_steps:
                 break
         opening = robot.finger_opening()
+        if s.sleep_until_touched:
+            pb.changeDynamics(
+                self._object, -1, activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING, **c
+            )
         lap("close")
         n = s.steps(s.lift_time)
+        decided = False
         for i in range(n):
             rise = 0.5 - 0.5 * math.cos(math.pi * (i + 1) / n)
             robot.move_to(x, y, z + s.lift_height * rise, yaw)
             pb.stepSimulation(**c)
-        steps += n
+            steps += 1
+            if s.stop_when_decided and (i + 1) % s.decide_every == 0 and self._failure_certain():
+                decided = True
+                break
         lap("lift")
-        if s.hold_time_step:
-            pb.setPhysicsEngineParameter(fixedTimeStep=s.hold_time_step, **c)
-            nh = max(1, round(s.hold_time / s.hold_time_step))
-        else:
-            nh = s.steps(s.hold_time)
-        for _ in range(nh):
+        hold_step = s.hold_time_step or s.time_step
+        hold_iterations = s.hold_solver_iterations or s.solver_iterations
+        pb.setPhysicsEngineParameter(
+            fixedTimeStep=hold_step, numSolverIterations=hold_iterations, **c
+        )
+        nh = 0 if decided else max(1, round(s.hold_time / hold_step))
+        for i in range(nh):
             pb.stepSimulation(**c)
-        steps += nh
-        if s.hold_time_step:
-            pb.setPhysicsEngineParameter(fixedTimeStep=s.time_step, **c)
+            steps += 1
+            if s.stop_when_decided and (i + 1) % s.decide_every == 0 and self._failure_certain():
+                break
+        pb.setPhysicsEngineParameter(
+            fixedTimeStep=s.time_step, numSolverIterations=s.solver_iterations, **c
+        )
         pb.performCollisionDetection(**c)
         bottom = self.object_bottom()
         on_table = len(pb.getContactPoints(self.table, self._object, **c)) > 0
