@@ -170,7 +170,8 @@ def test_failure_is_certain_only_out_of_the_grippers_reach(scene):
     pb.performCollisionDetection(physicsClientId=scene.client)
     assert not scene._failure_certain()
     held = _pinch(scene)
-    assert held.success and not scene._failure_certain()
+    assert held.success
+    assert not scene._failure_certain()
 
 
 def test_depth_image_sees_the_object_and_not_the_gripper(scene):
