@@ -36,8 +36,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import simulators  # the registry: importing it imports no simulator
 
-    if not 1 <= args.n <= 10_000:
-        raise InvalidInputError(f"--n must be between 1 and 10000, got {args.n}")
+    if args.n < 1:
+        raise InvalidInputError(f"--n must be at least 1, got {args.n}")
     info = simulators.task_info("grasp")
     try:
         from simulators.grasp import export_mugs

@@ -26,10 +26,20 @@ The episode (``GraspScene.execute``), every motion simulated at ``EpisodeSetting
 Speed without cutting corners (``benchmarks/bench_grasp.py`` measures each): the physics runs at
 120 Hz with 50 solver iterations, the static hold at 60 Hz (``--fidelity`` compares the
 outcomes with a 480 Hz, 100-iteration reference and with the whole Panda arm); the object starts
-asleep on the table (a resting body costs nothing until the gripper touches it, which wakes it:
-the mug's ~25 table contacts are otherwise solved every step of the approach); the gripper is
-the Franka Hand on a Cartesian controller (``robot``); the table is a plane; collision shapes are
-built once per object and process.
+asleep on the table and sleeps until a finger touches it, which wakes it (a resting body costs
+nothing: the mug's ~35 table contacts are otherwise solved every step of the approach and the
+close), and never sleeps from the lift on; the gripper is the Franka Hand on a Cartesian
+controller (``robot``); the table is a plane; collision shapes are built once per object and
+process. Two shortcuts change no outcome, only what is computed:
+
+- *free space*: while the gripper's bounding box is above the object's by more than
+  ``free_space_clearance`` plus a step's travel, no contact can occur, so the hand follows its
+  controlled path kinematically and is simulated from the last such step on (put there at the
+  path's speed; nothing is teleported into contact);
+- *decided failures*: once the object can no longer rise to ``success_height`` nor the gripper
+  reach it (an energy bound, ``GraspScene._failure_certain``), the lift or hold ends: the outcome
+  is a failure whatever the remaining steps would do. A grasp that can still succeed is simulated
+  to the end of the 2 s hold.
 
 Friction: Bullet multiplies the two bodies' coefficients: a finger (1.0) on an object
 (``ObjectGeometry.friction``, 0.8 unless the object says otherwise) gives μ = 0.8, an object on
