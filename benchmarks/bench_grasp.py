@@ -15,12 +15,12 @@ loaded machine inflates the wall column, not the CPU one. Rows:
 - **reference episode** (same run, same grasps): 480 Hz, 100 solver iterations, the hold at
   480 Hz too; the ratio is its CPU time over the default's;
 - camera render, network encoding and decoding alone; V-HACD build vs cache hit;
-- ``--fidelity N``: on N random grasps near the planner's (cylinders and mugs), how often the
+- ``--fidelity N``: on N random grasps around the planner's (cylinders and mugs), how often the
   outcome equals the reference's (agreements, optimistic and pessimistic errors, and which of the
-  reference's outcomes — success, rim landing, miss, slip or drop — the disagreements were) for
-  the speed levers added one by one (``FIDELITY_RUNS``; the last is the default), the full Panda
-  arm (``robot="arm"``), and the reference's own when the grasp moves by 0.1 mm (the contact
-  physics' sensitivity).
+  reference's outcomes — success, miss or slip, after a rim landing or not — the disagreements
+  were) for the speed levers added one by one (``FIDELITY_RUNS``; the last is the default), the
+  full Panda arm (``robot="arm"``), and the reference's own when the grasp moves by 0.1 mm (the
+  contact physics' sensitivity).
 """
 
 from __future__ import annotations
@@ -97,7 +97,8 @@ def bench_rollouts(n: int) -> dict:
 
 
 def _grasps(n: int, seed: int):
-    """Random grasps near the planner's pinches of cylinders and mugs (±1.5 cm, ±20°)."""
+    """Random grasps around the planner's pinches of cylinders and mugs (the pinch point ±3 cm
+    radially, 0–4 cm deep, ±20°): successes, rim landings, misses and slips."""
     rng = np.random.default_rng(seed)
     rows = []
     for k in range(n):
@@ -115,8 +116,8 @@ def _grasps(n: int, seed: int):
             rng.uniform(-math.pi, math.pi),
         )
         phi = rng.uniform(-math.pi, math.pi)
-        rho = r_in + 0.03 + rng.uniform(-0.015, 0.015)
-        depth = rng.uniform(0.005, 0.035)
+        rho = r_in + 0.03 + rng.uniform(-0.03, 0.03)
+        depth = rng.uniform(0.0, 0.04)
         grasp = Grasp(
             x + rho * math.cos(phi), y + rho * math.sin(phi), g.top_height - depth,
             phi + rng.uniform(-0.35, 0.35),
@@ -170,14 +171,16 @@ FIDELITY_RUNS = (
 
 
 def _kind(outcome) -> str:
-    """What happened in an episode: success, rim landing, miss (closed on nothing), slip/drop."""
+    """What happened: success, miss (the fingers closed on nothing) or slip (they closed on the
+    object, which did not stay up), each after a rim landing (the descent stopped on contact)
+    or not."""
     if outcome.success:
-        return "success"
-    if outcome.guarded_stop:
-        return "rim landing"
-    if outcome.opening < 0.002:
-        return "miss"
-    return "slip or drop"
+        kind = "success"
+    elif outcome.opening < 0.002:
+        kind = "miss"
+    else:
+        kind = "slip"
+    return f"{kind} after a rim landing" if outcome.guarded_stop else kind
 
 
 def bench_fidelity(n: int) -> dict:

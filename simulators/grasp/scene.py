@@ -16,7 +16,7 @@ The episode (``GraspScene.execute``), every motion simulated at ``EpisodeSetting
    object *as the camera saw it*, then **descend** at ``descend_speed`` to the grasp height; both
    are guarded moves: they stop where the gripper presses down on the object or the table with
    more than ``guard_force`` (a finger landing on a rim), as a real arm's contact detection does;
-4. **close** the fingers (≤ 0.2 m/s, ``grip_force`` each) until they stop;
+4. **close** the fingers (≤ 0.2 m/s, ``grip_force`` each) until their opening settles;
 5. **lift** 10 cm (``lift_height``) in ``lift_time`` on a smooth cosine profile;
 6. **hold** for ``hold_time`` (2 s);
 7. success: the object's lowest point is ≥ ``success_height`` (8 cm) above the table and it does
@@ -91,8 +91,10 @@ class EpisodeSettings:
     guard_window: float = 0.025  # s (a force sensor's low-pass; makes the guard dt-independent)
     grip_force: float = 35.0  # N per finger (the Franka Hand: 70 N continuous in all)
     close_time: float = 0.5  # at most; the fingers travel ≤ 4 cm at 0.2 m/s
-    still_speed: float = 0.005  # m/s: the close ends once the fingers are slower than this...
-    still_steps: int = 3  # ...for this many steps
+    #: the close ends once the fingers' opening has changed by less than ``still_width`` (m) over
+    #: the last ``still_window`` seconds (the width a gripper's grasp action waits to settle)
+    still_width: float = 0.0005
+    still_window: float = 0.05
     lift_height: float = 0.10  # the paper lifts by 10 cm
     lift_time: float = 0.5
     hold_time: float = 2.0
@@ -167,8 +169,10 @@ class GraspScene:
         self._shapes: OrderedDict[str, tuple[int, int]] = OrderedDict()
         self._object: int | None = None
         self._geometry: ObjectGeometry | None = None
-        #: CPU seconds spent in each phase of ``execute`` (for benchmarks)
+        #: CPU seconds spent in each phase of ``execute`` and physics steps simulated there (for
+        #: benchmarks)
         self.phase_seconds: dict[str, float] = {}
+        self.phase_steps: dict[str, int] = {}
         c = self._kw
         pb.setPhysicsEngineParameter(
             fixedTimeStep=self.settings.time_step,
@@ -416,13 +420,14 @@ class GraspScene:
         if self._object is None:
             raise RuntimeError("place_object() first")
         s, c, robot = self.settings, self._kw, self.robot
-        clock = [time.process_time()]
-        timing = self.phase_seconds
+        clock = [time.process_time(), 0]
+        timing, counts = self.phase_seconds, self.phase_steps
 
-        def lap(phase: str) -> None:
+        def lap(phase: str, steps: int) -> None:
             now = time.process_time()
             timing[phase] = timing.get(phase, 0.0) + now - clock[0]
-            clock[0] = now
+            counts[phase] = counts.get(phase, 0) + steps - clock[1]
+            clock[0], clock[1] = now, steps
 
         x, y, yaw = float(grasp.x), float(grasp.y), float(grasp.yaw)
         goal = float(np.clip(grasp.height, 0.0, s.start_height))
@@ -440,7 +445,7 @@ class GraspScene:
             z, stopped, n = self._guarded_move(x, y, yaw, slow_from, goal, s.descend_speed)
             steps += n
         grasp_height = z
-        lap("approach")
+        lap("approach", steps)
         # the object is awake if the gripper touched it; from now on it must never sleep (a
         # sleeping body would hide a slow slip)
         if not s.sleep_until_touched:
@@ -448,19 +453,20 @@ class GraspScene:
                 self._object, -1, activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING, **c
             )
         robot.drive_fingers(0.0, s.grip_force)
-        still = 0
+        window = s.steps(s.still_window)
+        openings = [robot.finger_opening()]
         for _ in range(s.steps(s.close_time)):
             pb.stepSimulation(**c)
             steps += 1
-            still = still + 1 if robot.finger_speed() < s.still_speed else 0
-            if still >= s.still_steps:
+            openings.append(robot.finger_opening())
+            if len(openings) > window and abs(openings[-1] - openings[-1 - window]) < s.still_width:
                 break
-        opening = robot.finger_opening()
+        opening = openings[-1]
         if s.sleep_until_touched:
             pb.changeDynamics(
                 self._object, -1, activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING, **c
             )
-        lap("close")
+        lap("close", steps)
         n = s.steps(s.lift_time)
         decided = False
         for i in range(n):
@@ -471,7 +477,7 @@ class GraspScene:
             if s.stop_when_decided and (i + 1) % s.decide_every == 0 and self._failure_certain():
                 decided = True
                 break
-        lap("lift")
+        lap("lift", steps)
         hold_step = s.hold_time_step or s.time_step
         hold_iterations = s.hold_solver_iterations or s.solver_iterations
         pb.setPhysicsEngineParameter(
@@ -489,7 +495,7 @@ class GraspScene:
         pb.performCollisionDetection(**c)
         bottom = self.object_bottom()
         on_table = len(pb.getContactPoints(self.table, self._object, **c)) > 0
-        lap("hold")
+        lap("hold", steps)
         return GraspOutcome(
             success=bool(bottom >= s.success_height and not on_table),
             object_bottom=bottom,
