@@ -18,7 +18,7 @@ loaded machine inflates the wall column, not the CPU one. Rows:
 - ``--fidelity N``: on N random grasps around the planner's (cylinders and mugs), how often the
   outcome equals the reference's (agreements, optimistic and pessimistic errors, and which of the
   reference's outcomes — success, miss or slip, after a rim landing or not — the disagreements
-  were) for the speed levers added one by one (``FIDELITY_RUNS``; the last is the default), the
+  were) for the speed levers added one by one (``FIDELITY_RUNS``), the
   full Panda arm (``robot="arm"``), and the reference's own when the grasp moves by 0.1 mm (the
   contact physics' sensitivity).
 """
@@ -157,14 +157,14 @@ _ALL_OFF = EpisodeSettings(
 )
 FIDELITY_RUNS = (
     ("no levers", _ALL_OFF, "hand", 0.0),
-    ("+ kinematic free space", replace(_ALL_OFF, kinematic_free_space=True), "hand", 0.0),
+    ("+ decided failures end", replace(_ALL_OFF, stop_when_decided=True), "hand", 0.0),
+    ("+ asleep until touched (default)", EpisodeSettings(), "hand", 0.0),
     (
-        "+ decided failures end",
-        replace(_ALL_OFF, kinematic_free_space=True, stop_when_decided=True),
+        "+ kinematic free space (off)",
+        replace(EpisodeSettings(), kinematic_free_space=True),
         "hand",
         0.0,
     ),
-    ("+ asleep until touched (default)", EpisodeSettings(), "hand", 0.0),
     ("reference moved 0.1 mm", REFERENCE, "hand", 1e-4),
     ("arm", EpisodeSettings(), "arm", 0.0),
 )

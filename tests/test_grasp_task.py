@@ -109,11 +109,13 @@ def full_scene():
     s.close()
 
 
-def test_the_speed_levers_keep_the_outcome_of_every_kind_of_episode(scene, full_scene):
-    """A success, a miss, a landing above the rim and a slip end as in the fully simulated
-    episode; a decided failure stops early, a success simulates the whole lift and hold."""
+def test_the_speed_levers_keep_the_outcome_of_every_kind_of_episode(full_scene):
+    """With every speed lever on (the optional free-space one too) a success, a miss, a landing
+    above the rim and a slip end as in the fully simulated episode; a decided failure stops
+    early, a success simulates the whole lift and hold."""
     from dataclasses import replace
 
+    scene = GraspScene(settings=EpisodeSettings(kinematic_free_space=True))
     slippery = replace(TYPICAL, friction=0.02)
     cases = {
         "success": {},
@@ -136,6 +138,7 @@ def test_the_speed_levers_keep_the_outcome_of_every_kind_of_episode(scene, full_
     # simulated
     miss, full_miss = _pinch(scene, dx=0.1), _pinch(full_scene, dx=0.1)
     assert full_miss.steps - miss.steps > round(s.hold_time / s.hold_time_step)
+    scene.close()
 
 
 def test_free_space_steps_end_out_of_reach_of_the_object(scene):

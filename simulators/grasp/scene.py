@@ -30,16 +30,16 @@ asleep on the table and sleeps until a finger touches it, which wakes it (a rest
 nothing: the mug's ~35 table contacts are otherwise solved every step of the approach and the
 close), and never sleeps from the lift on; the gripper is the Franka Hand on a Cartesian
 controller (``robot``); the table is a plane; collision shapes are built once per object and
-process. Two shortcuts change no outcome, only what is computed:
+process.
 
-- *free space*: while the gripper's bounding box is above the object's by more than
-  ``free_space_clearance`` plus a step's travel, no contact can occur, so the hand follows its
-  controlled path kinematically and is simulated from the last such step on (put there at the
-  path's speed; nothing is teleported into contact);
-- *decided failures*: once the object can no longer rise to ``success_height`` nor the gripper
-  reach it (an energy bound, ``GraspScene._failure_certain``), the lift or hold ends: the outcome
-  is a failure whatever the remaining steps would do. A grasp that can still succeed is simulated
-  to the end of the 2 s hold.
+*Decided failures* end early: once the object can no longer rise to ``success_height`` nor the
+gripper reach it (an energy bound, ``GraspScene._failure_certain``), the lift or hold ends, the
+outcome being a failure whatever the remaining steps would do (outcomes identical to simulating
+them); a grasp that can still succeed is simulated to the end of the 2 s hold. Optional
+(``kinematic_free_space``, off): while the gripper's bounding box is above the object's by more
+than ``free_space_clearance`` plus a step's travel, no contact can occur, so the hand follows its
+controlled path kinematically and is simulated from the last such step on (put there at the
+path's speed; nothing is teleported into contact).
 
 Friction: Bullet multiplies the two bodies' coefficients: a finger (1.0) on an object
 (``ObjectGeometry.friction``, 0.8 unless the object says otherwise) gives μ = 0.8, an object on
@@ -105,8 +105,10 @@ class EpisodeSettings:
     hold_solver_iterations: int | None = None
     #: while no contact is possible (the gripper's bounding box above the object's and the
     #: table's by more than ``free_space_clearance`` plus a step's travel), the hand follows its
-    #: controlled path kinematically instead of being simulated (see ``_guarded_move``)
-    kinematic_free_space: bool = True
+    #: controlled path kinematically instead of being simulated (see ``_guarded_move``). Off:
+    #: it saves ~2 ms per rollout but changed 3 of 240 outcomes against the reference, mostly
+    #: optimistic ones (``bench_grasp.py --fidelity``)
+    kinematic_free_space: bool = False
     free_space_clearance: float = 0.01
     #: end the lift or the hold early once failure is certain (``GraspScene._failure_certain``:
     #: the gripper out of the object's reach and the object unable to rise to success_height),
