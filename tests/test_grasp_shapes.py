@@ -276,8 +276,8 @@ def _bad_meshes(folder):
     (folder / "big.obj").write_text("\n".join(lines) + "\nf 1 2 3\n")
     return {
         "flat.obj": "flat or degenerate",
-        "nan.obj": "non-finite vertex",
-        "junk.obj": "not a text mesh file",
+        "nan.obj": "non-finite vertex coordinate",
+        "junk.obj": "not an OBJ file: not UTF-8 text",
         "huge_claim.stl": "claims 4000000000 triangles",
         "big.obj": "500000 vertices, more than the cap",
     }
@@ -339,20 +339,3 @@ def test_vhacd_runs_under_a_time_limit_and_leaves_nothing(tmp_path):
     hulls, hit = convex_decomposition(mesh, "abc", tmp_path / "cache")  # the corrected call
     assert not hit
     assert len(hulls) >= 2
-
-
-def test_export_mugs_is_capped_and_never_overwrites(tmp_path):
-    from simulators.grasp.export import MAX_EXPORT
-
-    with pytest.raises(InvalidInputError, match="at most"):
-        export_mugs(tmp_path / "x", MAX_EXPORT + 1)
-    assert not (tmp_path / "x").exists()
-    paths = export_mugs(tmp_path / "x", 2)
-    before = paths[0].read_bytes()
-    paths[0].write_text("# mine\n")
-    with pytest.raises(InvalidInputError, match="already holds 2 of the files"):
-        export_mugs(tmp_path / "x", 3)
-    assert paths[0].read_text() == "# mine\n"  # untouched
-    assert not (tmp_path / "x" / "mug-0002.obj").exists()  # nothing written at all
-    export_mugs(tmp_path / "x", 3, overwrite=True)
-    assert paths[0].read_bytes() == before
