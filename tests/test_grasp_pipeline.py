@@ -127,14 +127,14 @@ def test_export_mugs_writes_loadable_obj_files(run_cli, tmp_path):
         assert np.allclose(mesh.extents, extent, atol=2e-6)
     bad = run_cli("export-mugs", str(tmp_path / "none"), "--n", "0")
     assert bad.returncode == 2
-    assert "--n must be between 1 and 10000" in bad.stderr
+    assert "--n must be at least 1" in bad.stderr
     huge = run_cli("export-mugs", str(tmp_path / "none"), "--n", "100000000")
     assert huge.returncode == 2
     assert "Traceback" not in huge.stderr
     assert not (tmp_path / "none").exists()
     again = run_cli("export-mugs", str(tmp_path / "mugs"), "--n", "3")  # would overwrite
     assert again.returncode == 2
-    assert "already holds 3 of the files" in again.stderr
+    assert "already holds 3 of the 3 files" in again.stderr
     assert "--force" in again.stderr
 
 

@@ -11,7 +11,11 @@ draws them. Importing this package imports PyBullet and trimesh (the ``sim`` ext
 
 from __future__ import annotations
 
-import trimesh  # noqa: F401  (fail here without the `sim` extra; pybullet: .task -> .scene)
+import trimesh  # noqa: F401  (fail here without the `sim` extra)
+
+from .._pybullet import import_pybullet
+
+import_pybullet()  # also for export_mugs, which needs no PyBullet itself: the package does
 
 __all__ = ["GraspTask", "export_mugs"]
 
