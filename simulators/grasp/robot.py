@@ -3,7 +3,7 @@
 Both robots offer the same small interface to ``scene.GraspScene``: ``start`` puts the open
 gripper at rest at a pose in free space (the scene checks it touches nothing), ``move_to`` sets
 the controller's target for the next physics step, ``close`` / ``open`` drive the fingers, and
-``tip_height`` / ``finger_opening`` read the state. Poses are (x, y, fingertip height, yaw), yaw
+``tip_height`` / ``finger_speed`` read the state. Poses are (x, y, fingertip height, yaw), yaw
 being the direction in which the fingers close (the gripper is symmetric: yaw and yaw + π are the
 same grasp).
 
@@ -148,6 +148,10 @@ class _Gripper:
                 maxVelocity=FINGER_SPEED,
                 physicsClientId=self.client,
             )
+
+    def finger_speed(self) -> float:
+        states = pb.getJointStates(self.body, self.fingers, physicsClientId=self.client)
+        return max(abs(s[1]) for s in states)
 
     def finger_opening(self) -> float:
         """Distance between the finger pads, m (0: closed on nothing)."""

@@ -16,7 +16,7 @@ The episode (``GraspScene.execute``), every motion simulated at ``EpisodeSetting
    object *as the camera saw it*, then **descend** at ``descend_speed`` to the grasp height; both
    are guarded moves: they stop where the gripper presses down on the object or the table with
    more than ``guard_force`` (a finger landing on a rim), as a real arm's contact detection does;
-4. **close** the fingers (≤ 0.2 m/s, ``grip_force`` each) until their opening settles;
+4. **close** the fingers (≤ 0.2 m/s, ``grip_force`` each) until they stop;
 5. **lift** 10 cm (``lift_height``) in ``lift_time`` on a smooth cosine profile;
 6. **hold** for ``hold_time`` (2 s);
 7. success: the object's lowest point is ≥ ``success_height`` (8 cm) above the table and it does
@@ -91,10 +91,8 @@ class EpisodeSettings:
     guard_window: float = 0.025  # s (a force sensor's low-pass; makes the guard dt-independent)
     grip_force: float = 35.0  # N per finger (the Franka Hand: 70 N continuous in all)
     close_time: float = 0.5  # at most; the fingers travel ≤ 4 cm at 0.2 m/s
-    #: the close ends once the fingers' opening has changed by less than ``still_width`` (m) over
-    #: the last ``still_window`` seconds (the width a gripper's grasp action waits to settle)
-    still_width: float = 0.0005
-    still_window: float = 0.05
+    still_speed: float = 0.005  # m/s: the close ends once the fingers are slower than this...
+    still_steps: int = 3  # ...for this many steps
     lift_height: float = 0.10  # the paper lifts by 10 cm
     lift_time: float = 0.5
     hold_time: float = 2.0
@@ -455,15 +453,14 @@ class GraspScene:
                 self._object, -1, activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING, **c
             )
         robot.drive_fingers(0.0, s.grip_force)
-        window = s.steps(s.still_window)
-        openings = [robot.finger_opening()]
+        still = 0
         for _ in range(s.steps(s.close_time)):
             pb.stepSimulation(**c)
             steps += 1
-            openings.append(robot.finger_opening())
-            if len(openings) > window and abs(openings[-1] - openings[-1 - window]) < s.still_width:
+            still = still + 1 if robot.finger_speed() < s.still_speed else 0
+            if still >= s.still_steps:
                 break
-        opening = openings[-1]
+        opening = robot.finger_opening()
         if s.sleep_until_touched:
             pb.changeDynamics(
                 self._object, -1, activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING, **c
