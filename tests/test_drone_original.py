@@ -785,6 +785,9 @@ def test_warm_start_is_the_shipped_base_network_trained_on_generated_envs_only(m
     assert warm.sha256 == hashlib.sha256(data).hexdigest()
     assert warm.params.shape == (N_PARAMS,)
     assert np.abs(warm.params).max() > 0  # a trained network, not the filter's θ = 0
+    # the certificate's account of algorithm A names the planner the recipe used
+    assert "'planner': 'search'" in warm.description
+    assert "depth-first search over primitive sequences" in warm.description
     # one base network per N_O of the generator sweep, each in the run's identity
     from simulators.drone.train_base import SWEEP_N_O
 

@@ -38,6 +38,14 @@ def read_weights(data: bytes) -> tuple[np.ndarray, dict]:
         )
 
 
+#: what each ``ImitationConfig.planner`` is, for the certificate's account of algorithm A
+_PLANNERS = {
+    "search": "a depth-first search over primitive sequences among the true obstacles, ranking "
+    "first primitives by the widest safety margin that gets through, simulators.drone.planner",
+    "rollout": "each primitive followed by the current policy, ranked by progress",
+}
+
+
 def load_base(n_obstacles: int) -> WarmStart | None:
     """The shipped base network of this N_O as a ``WarmStart`` (``None``: none shipped)."""
     path = base_path(n_obstacles)
@@ -45,12 +53,13 @@ def load_base(n_obstacles: int) -> WarmStart | None:
         return None
     data = path.read_bytes()
     params, recipe = read_weights(data)
+    planner = _PLANNERS[recipe.get("planner", "rollout")]
     return WarmStart(
         params=params,
         description=(
             f"base network trained on D_gen(N_O = {n_obstacles}) only, by DAgger imitation "
-            "of a rollout-based privileged planner (simulators.drone.imitation, "
-            f"{recipe}), loaded from simulators/drone/data/{path.name}"
+            f"of a privileged planner: {planner}; recipe {recipe} (simulators.drone.imitation); "
+            f"loaded from simulators/drone/data/{path.name}"
         ),
         sha256=hashlib.sha256(data).hexdigest(),
     )
