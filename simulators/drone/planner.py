@@ -65,9 +65,8 @@ def _memo_find(keys, key) -> int:
 
 @njit
 def _plan(
-    root_x, root_y, root_z, root_k, horizon, order, budget, grid, keys, vals, filled, ends, c0,
-    c1,
-    arrays_cores, boxes, waypoints, rotations, hull_at, rim, side_planes, ball_centre,
+    root_x, root_y, root_z, root_k, horizon, order, budget, grid, keys, vals, filled, ends,
+    c0, c1, cores, boxes, waypoints, rotations, hull_at, rim, side_planes, ball_centre,
     ball_radius, near, world, centre, out,
 ):  # fmt: skip
     """Progress of each first primitive from the root state into ``out`` (25,); returns the
@@ -86,7 +85,7 @@ def _plan(
     checks = 0
     for p in range(n_prim):
         hit = primitive_contact(
-            root_x, root_y, root_z, p, c0, c1, arrays_cores, boxes, waypoints, rotations,
+            root_x, root_y, root_z, p, c0, c1, cores, boxes, waypoints, rotations,
             hull_at, rim, side_planes, ball_centre, ball_radius, near, world, centre,
         )  # fmt: skip
         checks += 1
@@ -123,7 +122,7 @@ def _plan(
             q = order[child[d]]
             child[d] += 1
             hit = primitive_contact(
-                sx[d], sy[d], sz[d], q, c0, c1, arrays_cores, boxes, waypoints, rotations,
+                sx[d], sy[d], sz[d], q, c0, c1, cores, boxes, waypoints, rotations,
                 hull_at, rim, side_planes, ball_centre, ball_radius, near, world, centre,
             )  # fmt: skip
             checks += 1
@@ -146,7 +145,7 @@ def _plan(
 @njit
 def _plan_states(
     env_idx, positions, steps, horizon, order, budget, grid, memo_bits, ends, cyl_start,
-    arrays_cores, boxes, waypoints, rotations, hull_at, rim, side_planes, ball_centre,
+    cores, boxes, waypoints, rotations, hull_at, rim, side_planes, ball_centre,
     ball_radius, out,
 ):  # fmt: skip
     n_max = 0
@@ -168,7 +167,7 @@ def _plan_states(
             current = e
         total += _plan(
             positions[s, 0], positions[s, 1], positions[s, 2], steps[s], horizon, order,
-            budget, grid, keys, vals, filled, ends, cyl_start[e], cyl_start[e + 1], arrays_cores,
+            budget, grid, keys, vals, filled, ends, cyl_start[e], cyl_start[e + 1], cores,
             boxes, waypoints, rotations, hull_at, rim, side_planes, ball_centre, ball_radius,
             near, world, centre, out[s],
         )  # fmt: skip
