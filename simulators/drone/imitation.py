@@ -57,7 +57,7 @@ class ImitationConfig:
     round, Adam steps ``learning_rate`` on minibatches of ``batch`` (``lr_schedule =
     "cosine"``: the step decays from ``learning_rate`` towards 0 along each round's epochs,
     restarting every round), softmax temperature ``temperature`` (score units: metres of
-    depth), ``target`` and ``validation_envs`` as in the module docstring."""
+    depth), ``target``, ``validation_envs`` and ``planner`` as in the module docstring."""
 
     n_obstacles: int = 30
     seed: int = 0
