@@ -3,8 +3,8 @@
 Sizing (rollouts per generator setting, ES evaluating its mean and 2·pairs perturbations per
 iteration on l environments): ES m·iterations·(2·pairs + 1)·l; evaluation m·(N + N_test);
 baseline per N of the sweep m·iterations·(2·pairs + 1)·min(l, N/2) + m·(N/2 + N_test).
-Measured here (``benchmarks/bench_drone.py``, load 1.3–4.4): 5,700–7,300 primitive steps/s per
-CPU second, ~9 steps per rollout, i.e. ~700 rollouts/s per core.
+Measured here (``benchmarks/bench_drone.py``, load 3.75): 13,200–15,700 primitive steps/s per
+CPU second, ~11 steps per rollout with the base network, i.e. ~1,200 rollouts/s per core.
 
 Algorithm A: ES from θ = 0 (the DepthFilter policy; smoke, σ = Adam steps = 0.01) or, with
 ``prior.warm_start`` (demo, laptop, paper), from the shipped base network of the generator's
