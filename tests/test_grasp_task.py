@@ -10,13 +10,15 @@ import sys
 import numpy as np
 import pytest
 from conftest import REPO
+from scipy.special import ndtri as norm_ppf
 
 import simulators
 from pac_certify.errors import InvalidInputError
 from simulators.grasp import GraspTask, export_mugs, mugs, shapes
 from simulators.grasp.network import LATENT_DIM, WEIGHTS_FILE, GraspNetwork
-from simulators.grasp.planner import planner_grasps
+from simulators.grasp.planner import planner_grasp
 from simulators.grasp.policy import observe
+from simulators.grasp.presets import ES_SETTINGS
 from simulators.grasp.scene import EpisodeSettings, Grasp, GraspScene
 
 
@@ -197,7 +199,7 @@ def test_the_network_is_the_shipped_file_and_its_hash_is_the_task_fingerprint(ta
     net = GraspNetwork.load()
     assert net.sha256 == hashlib.sha256(WEIGHTS_FILE.read_bytes()).hexdigest()
     assert task.fingerprint() == {"grasp_network_sha256": net.sha256}
-    assert WEIGHTS_FILE.stat().st_size < 200_000  # a small data file
+    assert WEIGHTS_FILE.stat().st_size < 500_000  # a small data file
     # never unpickled: a file with an object array is refused
     with pytest.raises(InvalidInputError, match=r"not an npz|not a"):
         GraspNetwork.from_bytes(b"PK\x03\x04junk")
@@ -320,17 +322,28 @@ def test_bad_specs_and_params_are_rejected(task):
         GraspTask(robot="gantry")
 
 
-def test_the_planner_demonstrations_lift_their_cylinders(task):
-    """The teacher is good: its grasps (it sees the true geometry) lift every cylinder."""
+def test_the_planners_family_holds_good_and_bad_pinches(task):
+    """The teacher's family of grasps: a pad 8 mm inside the wall, 2 cm deep, lifts every
+    cylinder; one 2 mm inside (on the rim of a thick wall) fails on some. Which members work is
+    left to ES, so the family must hold both."""
     scene = task._scene_()
-    for i in range(6):
+    good = np.zeros(LATENT_DIM)
+    good[2], good[3] = norm_ppf((0.008 - 0.002) / 0.022), norm_ppf((0.020 - 0.005) / 0.030)
+    bad = good.copy()
+    bad[2] = -3.0  # inside ≈ 2 mm
+    outcomes = {"good": [], "bad": []}
+    for i in range(8):
         env = task.sample_generated(np.random.default_rng([12, i]))
         o, p = env["object"], env["pose"]
-        geometry = task.geometry(o)
         dims = {k: o[k] for k in ("inner_radius", "outer_radius", "height")}
-        grasp = planner_grasps(np.random.default_rng(i), dims, p["x"], p["y"], 1)[0]
-        scene.place_object(f"planner{i}", geometry, p["x"], p["y"], p["yaw"])
-        assert scene.execute(Grasp(*grasp), o["height"]).success, (dims, grasp)
+        scene.place_object(f"planner{i}", task.geometry(o), p["x"], p["y"], p["yaw"])
+        for name, u in (("good", good), ("bad", bad)):
+            u = u.copy()
+            u[:2] = np.cos(i), np.sin(i)  # the angle is free on a cylinder
+            grasp = Grasp(*planner_grasp(dims, u).world(p["x"], p["y"]))
+            outcomes[name].append(scene.execute(grasp, o["height"]).success)
+    assert all(outcomes["good"]), outcomes
+    assert not all(outcomes["bad"]), outcomes
 
 
 def test_presets_use_schema_keys_and_the_requested_sizes(task):
@@ -341,7 +354,7 @@ def test_presets_use_schema_keys_and_the_requested_sizes(task):
     for name in presets:
         config = resolve_config({"task": "grasp", "preset": name}, presets=presets)
         assert config.get("prior.policy") == "gaussian", name
-        assert config.get("es.sigma") == 0.3  # ES starts at the latent prior's mean
+        assert config.get("es.sigma") == ES_SETTINGS["sigma"]  # around the latent prior's mean
         total = config.get("certify.delta") + config.get("certify.delta_prime")
         assert total == pytest.approx(0.05 if name == "smoke" else 0.01), name
     assert presets["laptop"]["real"]["n_envs"] == 500

@@ -3,10 +3,12 @@
 The paper's policy class (§V-B, after Ren et al. 2020): a deep network whose weights are learned
 and then frozen, "which takes a depth map of an object and a latent state z ∈ R¹⁰ … as input and
 outputs a grasp location and orientation"; the policy distribution is a Gaussian on z. Here the
-weights were learned (``train_network``) as the decoder of a conditional VAE on demonstrations of
-a scripted planner that sees the true geometry of *generated hollow cylinders only*; no mug was
-ever shown to it and no feature is written by hand. Under z ~ N(0, I) the decoder proposes the
-planner's grasps of the object it sees (the untrained latent prior); ES then moves the Gaussian.
+weights were learned (``train_network``) as a conditional generative model of the grasps of a
+scripted planner that sees the true geometry of *generated hollow cylinders only*: the planner's
+free choices are a function of a latent u ~ N(0, I) (``planner``), and the network is trained to
+map (image, u) to the planner's grasp, so under z ~ N(0, I) it proposes the planner's family of
+grasps of the object it sees (the untrained latent prior) and ES then moves the Gaussian. No mug
+was ever shown to it and no feature is written by hand.
 
 Architecture (numpy inference, float32; ``layers`` are shared with the training code):
 
@@ -15,12 +17,14 @@ input                 normalised depth image (``DepthCamera.normalise``), 128 ×
 height map            fixed: height above the table along each ray, in units of 10 cm, then a
                       2 × 2 average pool → 64 × 64
 conv1                 16 filters 5 × 5, stride 2, ReLU → 32 × 32 × 16
-conv2                 16 filters 3 × 3, stride 1 → 32 × 32 × 16 logits
-spatial softmax       each channel's expected image position (u, v) ∈ [−1, 1]² → 32 features,
-                      and each channel's mean ReLU activation → 16 features (the encoding, 48)
-decoder               [encoding, z] (58) → 128 → 128 (ReLU) → 5: grasp x, y (offsets from the
-                      camera's centre, 10 cm units), fingertip height (10 cm units) and
-                      (cos 2ψ, sin 2ψ) of the closing direction ψ (defined modulo π)
+conv2                 32 filters 3 × 3, stride 1 → 32 × 32 × 32 logits
+pooling               each channel's spatial-softmax expected position (u, v) ∈ [−1, 1]² (64),
+                      mean ReLU activation (32) and maximum (32): the encoding, 128 numbers
+decoder               [encoding, z] (138) → 256 → 256 (ReLU) → 6: a reference point (x, y), a
+                      radius ρ (10 cm units, offsets from the camera's centre), a direction
+                      (dx, dy) and the fingertip height (10 cm units)
+grasp                 the point ρ away from the reference point along (dx, dy), the fingers
+                      closing along (dx, dy) (``grasp_from_output``)
 ====================  ==========================================================================
 
 The encoding depends on the image only, so a task computes it once per environment and decodes
@@ -52,7 +56,7 @@ LATENT_DIM = 10
 WEIGHTS_FILE = Path(__file__).with_name("data") / "grasp_network.npz"
 #: the network's length unit: 10 cm
 UNIT = 0.1
-FORMAT = "pac-certify grasp network v1"
+FORMAT = "pac-certify grasp network v2"
 PARAMETERS = (
     "conv1_w",
     "conv1_b",
@@ -122,14 +126,15 @@ class layers:  # a namespace of pure functions
 
     @staticmethod
     def encode(weights, hmap: np.ndarray) -> dict[str, np.ndarray]:
-        """The image encoding (N, 48) and the intermediate values training needs."""
+        """The image encoding (N, 4 × conv2 channels) and the values training needs."""
         a1, cols1 = layers.conv(hmap, weights["conv1_w"], weights["conv1_b"], 2, 2)
         h1 = np.maximum(a1, 0.0)
         a2, cols2 = layers.conv(h1, weights["conv2_w"], weights["conv2_b"], 1, 1)
         keypoints, p = layers.spatial_softmax(a2)
         means = np.maximum(a2, 0.0).mean(axis=(1, 2))
+        maxima = a2.max(axis=(1, 2))
         return {
-            "encoding": np.concatenate([keypoints, means], axis=1),
+            "encoding": np.concatenate([keypoints, means, maxima], axis=1),
             "cols1": cols1,
             "a1": a1,
             "cols2": cols2,
@@ -187,7 +192,7 @@ class GraspNetwork:
         return cls(weights, hashlib.sha256(data).hexdigest())
 
     def encode(self, image: np.ndarray, camera) -> np.ndarray:
-        """Normalised depth image (128 × 128, or a batch N × 128 × 128) → encoding (N, 48)."""
+        """Normalised depth image (128 × 128, or a batch N × 128 × 128) → encoding (N, 128)."""
         image = np.asarray(image)
         if image.ndim == 2:
             image = image[None]
@@ -197,7 +202,7 @@ class GraspNetwork:
         return layers.encode(self.weights, height_map(image, camera))["encoding"]
 
     def decode(self, encoding: np.ndarray, z: np.ndarray) -> np.ndarray:
-        """Raw outputs (K, 5) for one encoding (48,) and K latents z (K, 10)."""
+        """Raw outputs (K, 6) for one encoding (128,) and K latents z (K, 10)."""
         z = np.atleast_2d(np.asarray(z, dtype=np.float32))
         if z.shape[1] != LATENT_DIM:
             raise InvalidInputError(f"z must have {LATENT_DIM} entries, got {z.shape[1]}")
@@ -208,23 +213,32 @@ class GraspNetwork:
 
 
 def grasp_from_output(out: np.ndarray, camera) -> tuple[float, float, float, float]:
-    """One decoder output row → (x, y, fingertip height, yaw ∈ [−π/2, π/2)), world frame."""
+    """One decoder output row → (x, y, fingertip height, yaw), world frame.
+
+    The grasp centre is ρ = ``out[2]`` away from the reference point ``out[0:2]`` along the
+    direction ``out[3:5]``, and the fingers close along that direction (yaw).
+    """
     o = np.asarray(out, dtype=np.float64)
-    x = camera.center_x + UNIT * o[0]
-    y = camera.center_y + UNIT * o[1]
-    yaw = 0.5 * math.atan2(o[4], o[3]) if (o[3] or o[4]) else 0.0
-    return float(x), float(y), float(UNIT * o[2]), float(yaw)
+    norm = math.hypot(o[3], o[4])
+    dx, dy = (o[3] / norm, o[4] / norm) if norm > 0.0 else (1.0, 0.0)
+    x = camera.center_x + UNIT * (o[0] + o[2] * dx)
+    y = camera.center_y + UNIT * (o[1] + o[2] * dy)
+    return float(x), float(y), float(UNIT * o[5]), math.atan2(dy, dx)
 
 
-def grasp_target(x, y, height, yaw, camera) -> np.ndarray:
-    """The decoder's training target for a grasp (the inverse of ``grasp_from_output``)."""
+def grasp_target(
+    centre_x: float, centre_y: float, radius: float, angle: float, height: float, camera
+) -> np.ndarray:
+    """The decoder's training target (6,) for a grasp ``radius`` from (centre_x, centre_y) at
+    ``angle``, fingertips at ``height`` (the inverse of ``grasp_from_output``)."""
     return np.array(
         [
-            (x - camera.center_x) / UNIT,
-            (y - camera.center_y) / UNIT,
+            (centre_x - camera.center_x) / UNIT,
+            (centre_y - camera.center_y) / UNIT,
+            radius / UNIT,
+            math.cos(angle),
+            math.sin(angle),
             height / UNIT,
-            math.cos(2.0 * yaw),
-            math.sin(2.0 * yaw),
         ],
         dtype=np.float32,
     )

@@ -1,15 +1,24 @@
 """The scripted grasp planner whose demonstrations taught the grasp network (cylinders only).
 
-It sees what a perception system cannot: the cylinder's true centre, radii and height. From them
-it proposes the grasp a parallel gripper can make of any tube from above, at random where there
-is freedom (the spread the network's latent z learns to represent): a **rim pinch**, the wall
-between the fingers at an angle φ ~ U[−π, π) around the axis, the inner finger's pad 4–14 mm
-inside the inner wall (the hand opens fully, 8 cm), closing along the radius, fingertips 1.2–3 cm
-below the rim. (A grasp around the whole tube works only for the narrower ones; the planner does
-not demonstrate it.)
+It sees what a perception system cannot: the cylinder's true centre, inner radius and height.
+From them it proposes the family of grasps a parallel gripper can make of any tube from above, a
+**rim pinch**: the wall between the fingers at an angle φ around the axis, the inner finger's pad
+``inside`` metres inside the inner wall (the hand opens fully, 8 cm), closing along the radius,
+the fingertips ``depth`` below the rim. The free choices are a pure function of a latent vector
+u ∈ R¹⁰ (``planner_grasp``), so under u ~ N(0, I) the planner draws
+
+- φ = atan2(u₂, u₁), uniform on the circle;
+- inside = 2 mm + 22 mm · Φ(u₃), uniform on [2, 24] mm;
+- depth = 5 mm + 30 mm · Φ(u₄), uniform on [5, 35] mm (at most the height less 1 cm);
+- u₅ … u₁₀ unused (the network learns to ignore them);
+
+(Φ the standard normal CDF). The family is deliberately wider than what works: a pad 2 mm inside
+lands on a thick rim, one 24 mm inside pushes the outer finger onto a thick wall. Which members
+succeed on cylinders is for algorithm A (ES over the network's latent) to find, and which succeed
+on the real mugs for the PAC-Bayes posterior. Nothing here knows about mugs.
 
 ``demonstration_set`` renders the depth images the network is trained on (with the task's own
-camera and scene) next to each image's planner grasps. Nothing here knows about mugs.
+camera and scene) next to each image's latents and planner grasps.
 """
 
 from __future__ import annotations
@@ -19,45 +28,78 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import ndtr
 
 from .camera import DepthCamera
 from .robot import FINGER_OPEN
 from .shapes import hollow_cylinder, sample_cylinder_dims
 
-__all__ = ["DemonstrationSet", "demonstration_set", "planner_grasps"]
+__all__ = [
+    "DemonstrationSet",
+    "PlannerGrasp",
+    "demonstration_set",
+    "planner_grasp",
+    "planner_grasps",
+]
 
+LATENT_DIM = 10
 MIN_HOLE = 0.013  # m: a finger (17.5 × 14 mm at the tip) fits a hole of this radius
+INSIDE_RANGE = (0.002, 0.024)  # m: the inner pad's distance inside the inner wall
+DEPTH_RANGE = (0.005, 0.035)  # m: fingertips below the rim
 
 
-def planner_grasps(
-    rng: np.random.Generator,
-    dims: Mapping[str, float],
-    x: float,
-    y: float,
-    k: int,
-) -> np.ndarray:
-    """``k`` planner grasps (x, y, fingertip height, yaw) of a cylinder standing at (x, y)."""
+@dataclass(frozen=True)
+class PlannerGrasp:
+    """A rim pinch in the cylinder's frame: the grasp centre ``radius`` from the axis at angle
+    ``angle`` (also the closing direction), the fingertips at ``height`` above the table."""
+
+    radius: float
+    angle: float
+    height: float
+
+    def world(self, x: float, y: float) -> tuple[float, float, float, float]:
+        """(x, y, fingertip height, yaw) of the grasp for a cylinder standing at (x, y)."""
+        return (
+            x + self.radius * math.cos(self.angle),
+            y + self.radius * math.sin(self.angle),
+            self.height,
+            self.angle,
+        )
+
+
+def planner_grasp(dims: Mapping[str, float], u: np.ndarray) -> PlannerGrasp:
+    """The planner's rim pinch of a cylinder with ``dims`` for the latent ``u`` (10,)."""
+    u = np.asarray(u, dtype=np.float64)
+    if u.shape != (LATENT_DIM,):
+        raise ValueError(f"u must have shape ({LATENT_DIM},), got {u.shape}")
     r_in, height = dims["inner_radius"], dims["height"]
     if r_in < MIN_HOLE:
         raise ValueError(f"the planner needs a hole a finger fits (inner radius >= {MIN_HOLE})")
-    out = np.empty((k, 4))
-    for i in range(k):
-        phi = rng.uniform(-math.pi, math.pi)
-        inside = rng.uniform(0.004, 0.014)
-        rho = r_in - inside + FINGER_OPEN  # grasp centre = inner pad + half the opening
-        depth = rng.uniform(0.012, min(0.03, height - 0.01))
-        out[i] = (x + rho * math.cos(phi), y + rho * math.sin(phi), height - depth, phi)
-    return out
+    angle = math.atan2(u[1], u[0])
+    inside = INSIDE_RANGE[0] + (INSIDE_RANGE[1] - INSIDE_RANGE[0]) * float(ndtr(u[2]))
+    depth = DEPTH_RANGE[0] + (DEPTH_RANGE[1] - DEPTH_RANGE[0]) * float(ndtr(u[3]))
+    depth = min(depth, height - 0.01)
+    return PlannerGrasp(r_in - inside + FINGER_OPEN, angle, height - depth)
+
+
+def planner_grasps(
+    rng: np.random.Generator, dims: Mapping[str, float], x: float, y: float, k: int
+) -> np.ndarray:
+    """``k`` planner grasps (x, y, fingertip height, yaw) at latents u ~ N(0, I)."""
+    return np.array(
+        [planner_grasp(dims, rng.standard_normal(LATENT_DIM)).world(x, y) for _ in range(k)]
+    )
 
 
 @dataclass(frozen=True)
 class DemonstrationSet:
-    """Images (n, 128, 128) float32, each image's planner grasps (n, k, 4) and the true centres
-    (n, 2) of the cylinders (privileged: only the training-time encoder sees them)."""
+    """Images (n, 128, 128) float32; the true centres (n, 2) of the cylinders; each image's
+    latents (n, k, 10) and planner grasps (n, k, 3) as (radius, angle, height)."""
 
     images: np.ndarray
-    grasps: np.ndarray
     centres: np.ndarray
+    latents: np.ndarray
+    grasps: np.ndarray
 
 
 def demonstration_set(
@@ -74,16 +116,20 @@ def demonstration_set(
     rng = np.random.default_rng(seed)
     scene = GraspScene(camera)
     images = np.empty((n_images, camera.resolution, camera.resolution), dtype=np.float32)
-    grasps = np.empty((n_images, k, 4))
     centres = np.empty((n_images, 2))
+    latents = np.empty((n_images, k, LATENT_DIM))
+    grasps = np.empty((n_images, k, 3))
     try:
         for i in range(n_images):
             dims = sample_cylinder_dims(rng, **generator)
             x, y, yaw = (rng.uniform(*pose_ranges[key]) for key in ("x", "y", "yaw"))
             scene.place_object(f"demo{i}", hollow_cylinder(**dims), x, y, yaw)
             images[i] = camera.normalise(scene.render_depth())
-            grasps[i] = planner_grasps(rng, dims, x, y, k)
             centres[i] = (x, y)
+            latents[i] = rng.standard_normal((k, LATENT_DIM))
+            for j in range(k):
+                g = planner_grasp(dims, latents[i, j])
+                grasps[i, j] = (g.radius, g.angle, g.height)
     finally:
         scene.close()
-    return DemonstrationSet(images, grasps, centres)
+    return DemonstrationSet(images, centres, latents, grasps)

@@ -20,7 +20,7 @@ Measured wall times and bounds are in the README (grasp section).
 
 from __future__ import annotations
 
-ES_SETTINGS = {"sigma": 0.3, "std_learning_rate": 0.1, "min_sigma": 0.05, "learning_rate": 0.3}
+ES_SETTINGS = {"sigma": 0.5, "std_learning_rate": 0.1, "min_sigma": 0.05, "learning_rate": 0.3}
 _ES = ES_SETTINGS
 _GAUSSIAN = {"policy": "gaussian", "draws": 1}
 

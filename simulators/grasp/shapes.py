@@ -42,7 +42,7 @@ MAX_CYLINDER_RADIUS = 0.06
 CYLINDER_SECTORS = 12
 #: the generator's parameters (``sample_cylinder_dims``): the outer radius spans 1.8–5 cm like
 #: the mugs' rims, the hole always fits a finger, heights 5–10 cm
-GENERATOR_DEFAULTS = {"max_inner_radius": 0.025, "min_inner_radius": 0.015, "min_wall": 0.003}
+GENERATOR_DEFAULTS = {"max_inner_radius": 0.03, "min_inner_radius": 0.015, "min_wall": 0.003}
 _MESH_SECTIONS = 40  # angular resolution of the rendered meshes
 
 

@@ -2,23 +2,22 @@
 
 1. ``planner.demonstration_set``: ``n_images`` hollow cylinders of D_gen (the task's generator
    defaults, the paper's placement distribution), rendered by the task's camera, with
-   ``per_image`` scripted-planner grasps each. No mug is ever used.
-2. A conditional VAE (Kingma & Welling 2014; Sohn et al. 2015; the policy class of Ren et al. 2020)
-   is trained on (image, grasp) pairs: the encoder q(z | image encoding, grasp) gives (μ, log σ²)
-   of z ∈ R¹⁰, the decoder (``network``) maps (image encoding, z) back to the grasp; the loss is
-   the squared error over 2·``recon_sigma``² plus ``beta`` · KL(q ‖ N(0, I)), minimised with Adam.
-   The encoder (used in training only) sees the grasp in the cylinder's frame (relative to its
-   true centre, privileged information like the planner's): z then codes *which* grasp of the
-   object (angle, depth, …) and the decoder has to find the object in the image, so one z means
-   the same grasp on every object. The CNN, the encoder and the decoder are trained together;
-   only the CNN and the decoder are kept.
+   ``per_image`` latents u ~ N(0, I) each and the scripted planner's grasp for each latent. No
+   mug is ever used.
+2. The network (``network``: CNN encoder and decoder together) is trained as a conditional
+   generative model of the planner's grasps: since the planner's grasp is a known function of its
+   latent, the decoder is fitted directly, (image, u) → the planner's grasp, by least squares
+   (no encoder network and no KL term are needed, unlike a cVAE, whose decoder learns the same
+   map for a latent it has to infer). The targets are the grasp's reference point (the cylinder's
+   true centre: privileged, like the planner's view), radius, direction (cos, sin of the angle)
+   and fingertip height, in the network's units (10 cm). Adam, the learning rate decaying on a
+   cosine from ``learning_rate`` to ``final_learning_rate``.
 3. The weights are written as an ``.npz`` with deterministic bytes (``pac_certify.store.npz_bytes``)
    and their SHA-256 printed; ``--check`` compares with the shipped file.
 
 Deterministic: one seed, a fixed order of every operation, numpy float32 on one BLAS thread (the
 script re-executes itself with ``OPENBLAS_NUM_THREADS=1`` etc. if they are not set), no
-framework. The same numpy and PyBullet on the same kind of CPU give the same bytes. The whole run
-takes ~5 minutes of CPU on one core.
+framework. The same numpy and PyBullet on the same kind of CPU give the same bytes.
 """
 
 from __future__ import annotations
@@ -39,7 +38,6 @@ from .envs import POSE_RANGES  # noqa: E402
 from .network import (  # noqa: E402
     FORMAT,
     LATENT_DIM,
-    UNIT,
     WEIGHTS_FILE,
     GraspNetwork,
     grasp_target,
@@ -51,8 +49,10 @@ from .shapes import GENERATOR_DEFAULTS  # noqa: E402
 
 __all__ = ["TrainingConfig", "main", "train", "train_weights"]
 
-ENCODING = 48
-HIDDEN = 128
+CONV1, CONV2 = 16, 32
+ENCODING = 4 * CONV2
+HIDDEN = 256
+OUTPUTS = 6
 
 
 @dataclass(frozen=True)
@@ -60,13 +60,15 @@ class TrainingConfig:
     """Everything that determines the shipped weights (with numpy's and PyBullet's versions)."""
 
     seed: int = 20_240_611
-    n_images: int = 800
-    per_image: int = 8
-    epochs: int = 100
-    batch: int = 32
+    n_images: int = 1200
+    per_image: int = 16
+    epochs: int = 60
+    batch: int = 24
     learning_rate: float = 2e-3
-    beta: float = 0.5
-    recon_sigma: float = 0.05
+    final_learning_rate: float = 2e-5
+    #: weight of the direction's squared error (a wrong direction still gives a radial pinch:
+    #: the grasp's position and closing direction both follow the output direction)
+    direction_weight: float = 0.1
 
 
 def _init(rng: np.random.Generator) -> dict[str, np.ndarray]:
@@ -76,16 +78,12 @@ def _init(rng: np.random.Generator) -> dict[str, np.ndarray]:
         return (rng.standard_normal((fan_in, fan_out)) * np.sqrt(2.0 / fan_in)).astype(np.float32)
 
     w = {
-        "conv1_w": dense(25, 16),
-        "conv2_w": dense(9 * 16, 16),
+        "conv1_w": dense(25, CONV1),
+        "conv2_w": dense(9 * CONV1, CONV2),
         "dec1_w": dense(ENCODING + LATENT_DIM, HIDDEN),
         "dec2_w": dense(HIDDEN, HIDDEN),
-        "dec3_w": dense(HIDDEN, 5),
-        "enc1_w": dense(ENCODING + 5, HIDDEN),
-        "enc2_w": dense(HIDDEN, HIDDEN),
-        "enc3_w": dense(HIDDEN, 2 * LATENT_DIM),
+        "dec3_w": dense(HIDDEN, OUTPUTS),
     }
-    w["enc3_w"] *= np.float32(0.1)  # start with q ≈ N(0, I): the KL term starts near 0
     for name in list(w):
         w[name.replace("_w", "_b")] = np.zeros(w[name].shape[1], dtype=np.float32)
     return w
@@ -121,86 +119,82 @@ def _conv_backward(cols, w, grad_out, x_shape, stride, pad):
     return dw, db, dxp[:, pad : pad + x_shape[1], pad : pad + x_shape[2], :]
 
 
-def _step(w, images, targets, relative, rng, cfg: TrainingConfig, camera) -> tuple[dict, float]:
-    """Loss and gradients of one batch of images (B) with their grasps (B, K, 5), the decoder's
-    targets, and the same grasps in the object's frame (B, K, 5), the encoder's input."""
-    b, k = targets.shape[:2]
-    fwd = layers.encode(w, height_map(images, camera))
-    enc = np.repeat(fwd["encoding"], k, axis=0)
-    t = targets.reshape(b * k, 5)
-    t_rel = relative.reshape(b * k, 5)
-    m = np.float32(b * k)
-    enc_p = [(w[f"enc{i}_w"], w[f"enc{i}_b"]) for i in (1, 2, 3)]
-    dec_p = [(w[f"dec{i}_w"], w[f"dec{i}_b"]) for i in (1, 2, 3)]
-    q_outs = layers.mlp(enc_p, np.concatenate([enc, t_rel], axis=1))
-    mu, logvar = q_outs[-1][:, :LATENT_DIM], q_outs[-1][:, LATENT_DIM:]
-    std = np.exp(np.float32(0.5) * logvar)
-    eps = rng.standard_normal(mu.shape).astype(np.float32)
-    z = mu + std * eps
-    d_outs = layers.mlp(dec_p, np.concatenate([enc, z], axis=1))
-    err = d_outs[-1] - t
-    s2 = np.float32(cfg.recon_sigma**2)
-    beta = np.float32(cfg.beta)
-    kl = np.float32(0.5) * (mu * mu + std * std - logvar - 1.0)
-    loss = float((err * err).sum() / (2.0 * s2) / m + beta * kl.sum() / m)
-
-    dec_g, d_in = _mlp_backward(dec_p, d_outs, err / s2 / m)
-    d_enc = d_in[:, :ENCODING]
-    dz = d_in[:, ENCODING:]
-    dmu = dz + beta * mu / m
-    dlogvar = dz * eps * np.float32(0.5) * std + beta * np.float32(0.5) * (std * std - 1.0) / m
-    enc_g, dq_in = _mlp_backward(enc_p, q_outs, np.concatenate([dmu, dlogvar], axis=1))
-    d_enc = d_enc + dq_in[:, :ENCODING]
-    d_encoding = d_enc.reshape(b, k, ENCODING).sum(axis=1)
-
-    # the image encoding: keypoints (rows, then columns, 16 channels each) and channel means
+def _encoding_backward(fwd: dict[str, np.ndarray], d_encoding: np.ndarray) -> np.ndarray:
+    """Gradient of the conv2 logits from that of the encoding (keypoint rows, keypoint columns,
+    channel means, channel maxima; ``layers.encode``)."""
     a2, p = fwd["a2"], fwd["softmax"]
-    nc = a2.shape[-1]
-    du, dv, dmean = (d_encoding[:, i * nc : (i + 1) * nc] for i in range(3))
-    rows, cols = layers.grid(a2.shape[1], a2.shape[2])
+    n, h, wd, nc = a2.shape
+    du, dv, dmean, dmax = (d_encoding[:, i * nc : (i + 1) * nc] for i in range(4))
+    rows, cols = layers.grid(h, wd)
     u = (p * rows[None, :, :, None]).sum(axis=(1, 2))
     v = (p * cols[None, :, :, None]).sum(axis=(1, 2))
     da2 = p * (
         du[:, None, None, :] * (rows[None, :, :, None] - u[:, None, None, :])
         + dv[:, None, None, :] * (cols[None, :, :, None] - v[:, None, None, :])
     )
-    da2 += (dmean / np.float32(a2.shape[1] * a2.shape[2]))[:, None, None, :] * (a2 > 0)
+    da2 += (dmean / np.float32(h * wd))[:, None, None, :] * (a2 > 0)
+    flat = da2.reshape(n, h * wd, nc)
+    at = a2.reshape(n, h * wd, nc).argmax(axis=1)  # (n, nc): the first maximum, as numpy's max
+    flat[np.arange(n)[:, None], at, np.arange(nc)[None, :]] += dmax
+    return flat.reshape(n, h, wd, nc)
+
+
+def _step(w, images, latents, targets, cfg: TrainingConfig, camera) -> tuple[dict, float]:
+    """Weighted mean squared error and its gradients for a batch of B images, K latents each
+    (B, K, 10) and the planner's grasps as decoder targets (B, K, 6)."""
+    b, k = latents.shape[:2]
+    fwd = layers.encode(w, height_map(images, camera))
+    enc = np.repeat(fwd["encoding"], k, axis=0)
+    dec_p = [(w[f"dec{i}_w"], w[f"dec{i}_b"]) for i in (1, 2, 3)]
+    z = latents.reshape(b * k, LATENT_DIM).astype(np.float32)
+    d_outs = layers.mlp(dec_p, np.concatenate([enc, z], axis=1))
+    err = d_outs[-1] - targets.reshape(b * k, OUTPUTS)
+    weight = np.array([1, 1, 1, cfg.direction_weight, cfg.direction_weight, 1], dtype=np.float32)
+    m = np.float32(b * k)
+    loss = float((weight * err * err).sum() / m)
+    dec_g, d_in = _mlp_backward(dec_p, d_outs, np.float32(2.0) * weight * err / m)
+    d_encoding = d_in[:, :ENCODING].reshape(b, k, ENCODING).sum(axis=1)
+    da2 = _encoding_backward(fwd, d_encoding)
     dw2, db2, dh1 = _conv_backward(fwd["cols2"], w["conv2_w"], da2, fwd["a1"].shape, 1, 1)
     da1 = dh1 * (fwd["a1"] > 0)
     dw1, db1, _ = _conv_backward(fwd["cols1"], w["conv1_w"], da1, (b, 64, 64, 1), 2, 2)
-
     grads = {"conv1_w": dw1, "conv1_b": db1, "conv2_w": dw2, "conv2_b": db2}
-    for prefix, g in (("dec", dec_g), ("enc", enc_g)):
-        for i, (gw, gb) in enumerate(g, start=1):
-            grads[f"{prefix}{i}_w"], grads[f"{prefix}{i}_b"] = gw, gb
+    for i, (gw, gb) in enumerate(dec_g, start=1):
+        grads[f"dec{i}_w"], grads[f"dec{i}_b"] = gw, gb
     return grads, loss
 
 
-def train_weights(
-    images, grasps, centres, cfg: TrainingConfig, camera, log=print
-) -> dict[str, np.ndarray]:
-    """Train the cVAE on images (n, 128, 128), grasps (n, K, 4) and the objects' true centres
-    (n, 2); return the network's weights."""
+def decoder_targets(demos, camera) -> np.ndarray:
+    """The planner's grasps of a ``DemonstrationSet`` as decoder targets (n, k, 6)."""
+    return np.array(
+        [
+            [grasp_target(*centre, *grasp, camera) for grasp in per]
+            for centre, per in zip(demos.centres, demos.grasps, strict=True)
+        ],
+        dtype=np.float32,
+    )
+
+
+def train_weights(images, latents, targets, cfg: TrainingConfig, camera, log=print) -> dict:
+    """Fit the network to images (n, 128, 128), latents (n, K, 10) and targets (n, K, 6)."""
     rng = np.random.default_rng([cfg.seed, 1])
     w = _init(rng)
-    targets = np.stack(
-        [np.stack([grasp_target(*g, camera) for g in per]) for per in grasps]
-    ).astype(np.float32)
-    relative = targets.copy()
-    offset = (centres - np.array([camera.center_x, camera.center_y])) / UNIT
-    relative[:, :, :2] -= offset[:, None, :].astype(np.float32)
     adam_m = {k: np.zeros_like(v) for k, v in w.items()}
     adam_v = {k: np.zeros_like(v) for k, v in w.items()}
     b1, b2, eps, t = np.float32(0.9), np.float32(0.999), np.float32(1e-8), 0
-    lr = np.float32(cfg.learning_rate)
     n = len(images)
+    steps = cfg.epochs * -(-n // cfg.batch)
     for epoch in range(cfg.epochs):
         order = rng.permutation(n)
         total = 0.0
         for start in range(0, n, cfg.batch):
             idx = np.sort(order[start : start + cfg.batch])
-            grads, loss = _step(w, images[idx], targets[idx], relative[idx], rng, cfg, camera)
+            grads, loss = _step(w, images[idx], latents[idx], targets[idx], cfg, camera)
             total += loss * len(idx)
+            cosine = 0.5 * (1.0 + np.cos(np.pi * t / steps))
+            lr = np.float32(
+                cfg.final_learning_rate + (cfg.learning_rate - cfg.final_learning_rate) * cosine
+            )
             t += 1
             for name in sorted(w):
                 g = grads[name].astype(np.float32)
@@ -209,8 +203,8 @@ def train_weights(
                 m_hat = adam_m[name] / np.float32(1 - 0.9**t)
                 v_hat = adam_v[name] / np.float32(1 - 0.999**t)
                 w[name] = (w[name] - lr * m_hat / (np.sqrt(v_hat) + eps)).astype(np.float32)
-        log(f"epoch {epoch + 1}/{cfg.epochs}: loss {total / n:.4f}")
-    return {k: v for k, v in w.items() if not k.startswith("enc")}
+        log(f"epoch {epoch + 1}/{cfg.epochs}: mean squared error {total / n:.5f}")
+    return w
 
 
 def train(cfg: TrainingConfig = TrainingConfig(), log=print) -> bytes:
@@ -223,7 +217,8 @@ def train(cfg: TrainingConfig = TrainingConfig(), log=print) -> bytes:
         cfg.seed, cfg.n_images, cfg.per_image, GENERATOR_DEFAULTS, POSE_RANGES, camera
     )
     log(f"{cfg.n_images} demonstration images in {time.process_time() - t0:.1f} s CPU")
-    weights = train_weights(demos.images, demos.grasps, demos.centres, cfg, camera, log)
+    targets = decoder_targets(demos, camera)
+    weights = train_weights(demos.images, demos.latents, targets, cfg, camera, log)
     meta = {"format": np.array(FORMAT), "training": np.array(repr(asdict(cfg)))}
     data = npz_bytes({**weights, **meta})
     GraspNetwork.from_bytes(data)  # the file loads as the network
