@@ -60,7 +60,7 @@ class TrainingConfig:
     """Everything that determines the shipped weights (with numpy's and PyBullet's versions)."""
 
     seed: int = 20_240_611
-    n_images: int = 1200
+    n_images: int = 2000
     per_image: int = 16
     epochs: int = 60
     batch: int = 24
