@@ -10,13 +10,12 @@ import sys
 import numpy as np
 import pytest
 from conftest import REPO
-from scipy.special import ndtri as norm_ppf
 
 import simulators
 from pac_certify.errors import InvalidInputError
 from simulators.grasp import GraspTask, export_mugs, mugs, shapes
 from simulators.grasp.network import LATENT_DIM, WEIGHTS_FILE, GraspNetwork
-from simulators.grasp.planner import planner_grasp
+from simulators.grasp.planner import planner_grasp, planner_latent
 from simulators.grasp.policy import observe
 from simulators.grasp.presets import ES_SETTINGS
 from simulators.grasp.scene import EpisodeSettings, Grasp, GraspScene
@@ -324,22 +323,17 @@ def test_bad_specs_and_params_are_rejected(task):
 
 def test_the_planners_family_holds_good_and_bad_pinches(task):
     """The teacher's family of grasps: a pad 8 mm inside the wall, 2 cm deep, lifts every
-    cylinder; one 2 mm inside (on the rim of a thick wall) fails on some. Which members work is
+    cylinder; one 1 mm inside (on the rim of a thick wall) fails on some. Which members work is
     left to ES, so the family must hold both."""
     scene = task._scene_()
-    good = np.zeros(LATENT_DIM)
-    good[2], good[3] = norm_ppf((0.008 - 0.002) / 0.022), norm_ppf((0.020 - 0.005) / 0.030)
-    bad = good.copy()
-    bad[2] = -3.0  # inside ≈ 2 mm
     outcomes = {"good": [], "bad": []}
     for i in range(8):
         env = task.sample_generated(np.random.default_rng([12, i]))
         o, p = env["object"], env["pose"]
         dims = {k: o[k] for k in ("inner_radius", "outer_radius", "height")}
         scene.place_object(f"planner{i}", task.geometry(o), p["x"], p["y"], p["yaw"])
-        for name, u in (("good", good), ("bad", bad)):
-            u = u.copy()
-            u[:2] = np.cos(i), np.sin(i)  # the angle is free on a cylinder
+        for name, inside in (("good", 0.008), ("bad", 0.001)):
+            u = planner_latent(angle=float(i), inside=inside, depth=0.02)  # any angle
             grasp = Grasp(*planner_grasp(dims, u).world(p["x"], p["y"]))
             outcomes[name].append(scene.execute(grasp, o["height"]).success)
     assert all(outcomes["good"]), outcomes

@@ -8,12 +8,13 @@ the fingertips ``depth`` below the rim. The free choices are a pure function of 
 u ∈ R¹⁰ (``planner_grasp``), so under u ~ N(0, I) the planner draws
 
 - φ = atan2(u₂, u₁), uniform on the circle;
-- inside = 2 mm + 22 mm · Φ(u₃), uniform on [2, 24] mm;
-- depth = 5 mm + 30 mm · Φ(u₄), uniform on [5, 35] mm (at most the height less 1 cm);
+- inside = 32 mm · Φ(u₃), uniform on [0, 32] mm;
+- depth = 40 mm · Φ(u₄), uniform on [0, 40] mm (at most the height less 1 cm);
 - u₅ … u₁₀ unused (the network learns to ignore them);
 
-(Φ the standard normal CDF). The family is deliberately wider than what works: a pad 2 mm inside
-lands on a thick rim, one 24 mm inside pushes the outer finger onto a thick wall. Which members
+(Φ the standard normal CDF). The family is deliberately wider than what works: a pad at the
+inner wall lands on the rim, one 3 cm inside hits the far side of a narrow hole, fingertips at the
+rim close on nothing. Which members
 succeed on cylinders is for algorithm A (ES over the network's latent) to find, and which succeed
 on the real mugs for the PAC-Bayes posterior. Nothing here knows about mugs.
 
@@ -28,7 +29,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import ndtr
+from scipy.special import ndtr, ndtri
 
 from .camera import DepthCamera
 from .robot import FINGER_OPEN
@@ -40,12 +41,13 @@ __all__ = [
     "demonstration_set",
     "planner_grasp",
     "planner_grasps",
+    "planner_latent",
 ]
 
 LATENT_DIM = 10
 MIN_HOLE = 0.013  # m: a finger (17.5 × 14 mm at the tip) fits a hole of this radius
-INSIDE_RANGE = (0.002, 0.024)  # m: the inner pad's distance inside the inner wall
-DEPTH_RANGE = (0.005, 0.035)  # m: fingertips below the rim
+INSIDE_RANGE = (0.0, 0.032)  # m: the inner pad's distance inside the inner wall
+DEPTH_RANGE = (0.0, 0.04)  # m: fingertips below the rim
 
 
 @dataclass(frozen=True)
@@ -80,6 +82,18 @@ def planner_grasp(dims: Mapping[str, float], u: np.ndarray) -> PlannerGrasp:
     depth = DEPTH_RANGE[0] + (DEPTH_RANGE[1] - DEPTH_RANGE[0]) * float(ndtr(u[3]))
     depth = min(depth, height - 0.01)
     return PlannerGrasp(r_in - inside + FINGER_OPEN, angle, height - depth)
+
+
+def planner_latent(angle: float, inside: float, depth: float) -> np.ndarray:
+    """The latent u (10,) of the pinch at ``angle`` with the pad ``inside`` m inside the wall and
+    the fingertips ``depth`` m below the rim (u₅ … u₁₀ = 0); the inverse of ``planner_grasp``."""
+    u = np.zeros(LATENT_DIM)
+    u[0], u[1] = math.cos(angle), math.sin(angle)
+    for i, (value, (lo, hi)) in enumerate(((inside, INSIDE_RANGE), (depth, DEPTH_RANGE)), 2):
+        if not lo < value < hi:
+            raise ValueError(f"{value!r} is outside the planner's range ({lo}, {hi})")
+        u[i] = float(ndtri((value - lo) / (hi - lo)))
+    return u
 
 
 def planner_grasps(
