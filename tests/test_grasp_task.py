@@ -322,9 +322,9 @@ def test_bad_specs_and_params_are_rejected(task):
 
 
 def test_the_planners_family_holds_good_and_bad_pinches(task):
-    """The teacher's family of grasps: a pad 8 mm inside the wall, 2 cm deep, lifts every
-    cylinder; one 1 mm inside (on the rim of a thick wall) fails on some. Which members work is
-    left to ES, so the family must hold both."""
+    """The teacher's family of grasps: the pad halfway from the inner wall to the axis, 2.5 cm
+    deep, lifts every cylinder; one 5 % of the way (on the rim of a thick wall) fails on some.
+    Which members work is left to ES, so the family must hold both."""
     scene = task._scene_()
     outcomes = {"good": [], "bad": []}
     for i in range(8):
@@ -332,8 +332,8 @@ def test_the_planners_family_holds_good_and_bad_pinches(task):
         o, p = env["object"], env["pose"]
         dims = {k: o[k] for k in ("inner_radius", "outer_radius", "height")}
         scene.place_object(f"planner{i}", task.geometry(o), p["x"], p["y"], p["yaw"])
-        for name, inside in (("good", 0.008), ("bad", 0.001)):
-            u = planner_latent(angle=float(i), inside=inside, depth=0.02)  # any angle
+        for name, inside in (("good", 0.5), ("bad", 0.05)):
+            u = planner_latent(angle=float(i), inside=inside, depth=0.025)  # any angle
             grasp = Grasp(*planner_grasp(dims, u).world(p["x"], p["y"]))
             outcomes[name].append(scene.execute(grasp, o["height"]).success)
     assert all(outcomes["good"]), outcomes

@@ -1,20 +1,21 @@
 """The scripted grasp planner whose demonstrations taught the grasp network (cylinders only).
 
-It sees what a perception system cannot: the cylinder's true centre, inner radius and height.
+It sees what a perception system cannot: the cylinder's true centre, inner radius r and height.
 From them it proposes the family of grasps a parallel gripper can make of any tube from above, a
 **rim pinch**: the wall between the fingers at an angle φ around the axis, the inner finger's pad
-``inside`` metres inside the inner wall (the hand opens fully, 8 cm), closing along the radius,
-the fingertips ``depth`` below the rim. The free choices are a pure function of a latent vector
-u ∈ R¹⁰ (``planner_grasp``), so under u ~ N(0, I) the planner draws
+a share f of the way from the inner wall to the axis (``inside`` = f · r; the hand opens fully,
+8 cm), closing along the radius, the fingertips ``depth`` below the rim. The free choices are a
+pure function of a latent vector u ∈ R¹⁰ (``planner_grasp``), so under u ~ N(0, I) the planner
+draws
 
 - φ = atan2(u₂, u₁), uniform on the circle;
-- inside = 32 mm · Φ(u₃), uniform on [0, 32] mm;
+- f = Φ(u₃), uniform on [0, 1];
 - depth = 40 mm · Φ(u₄), uniform on [0, 40] mm (at most the height less 1 cm);
 - u₅ … u₁₀ unused (the network learns to ignore them);
 
 (Φ the standard normal CDF). The family is deliberately wider than what works: a pad at the
-inner wall lands on the rim, one 3 cm inside hits the far side of a narrow hole, fingertips at the
-rim close on nothing. Which members
+inner wall lands on the rim, one at the axis of a narrow hole leaves the finger's back against
+the far wall, fingertips at the rim close on nothing. Which members
 succeed on cylinders is for algorithm A (ES over the network's latent) to find, and which succeed
 on the real mugs for the PAC-Bayes posterior. Nothing here knows about mugs.
 
@@ -46,7 +47,7 @@ __all__ = [
 
 LATENT_DIM = 10
 MIN_HOLE = 0.013  # m: a finger (17.5 × 14 mm at the tip) fits a hole of this radius
-INSIDE_RANGE = (0.0, 0.032)  # m: the inner pad's distance inside the inner wall
+INSIDE_RANGE = (0.0, 1.0)  # the inner pad's share of the way from the inner wall to the axis
 DEPTH_RANGE = (0.0, 0.04)  # m: fingertips below the rim
 
 
@@ -78,15 +79,16 @@ def planner_grasp(dims: Mapping[str, float], u: np.ndarray) -> PlannerGrasp:
     if r_in < MIN_HOLE:
         raise ValueError(f"the planner needs a hole a finger fits (inner radius >= {MIN_HOLE})")
     angle = math.atan2(u[1], u[0])
-    inside = INSIDE_RANGE[0] + (INSIDE_RANGE[1] - INSIDE_RANGE[0]) * float(ndtr(u[2]))
+    inside = r_in * (INSIDE_RANGE[0] + (INSIDE_RANGE[1] - INSIDE_RANGE[0]) * float(ndtr(u[2])))
     depth = DEPTH_RANGE[0] + (DEPTH_RANGE[1] - DEPTH_RANGE[0]) * float(ndtr(u[3]))
     depth = min(depth, height - 0.01)
     return PlannerGrasp(r_in - inside + FINGER_OPEN, angle, height - depth)
 
 
 def planner_latent(angle: float, inside: float, depth: float) -> np.ndarray:
-    """The latent u (10,) of the pinch at ``angle`` with the pad ``inside`` m inside the wall and
-    the fingertips ``depth`` m below the rim (u₅ … u₁₀ = 0); the inverse of ``planner_grasp``."""
+    """The latent u (10,) of the pinch at ``angle`` with the pad the share ``inside`` of the way
+    from the inner wall to the axis and the fingertips ``depth`` m below the rim (u₅ … u₁₀ = 0);
+    the inverse of ``planner_grasp``."""
     u = np.zeros(LATENT_DIM)
     u[0], u[1] = math.cos(angle), math.sin(angle)
     for i, (value, (lo, hi)) in enumerate(((inside, INSIDE_RANGE), (depth, DEPTH_RANGE)), 2):
