@@ -3,10 +3,15 @@
 All use Gaussian prior policies (``prior.policy = "gaussian"``), as the paper does (§V-B): prior
 policy i is the ES search distribution N(μ_i, diag σ_i²) over the network's latent z trained on
 cylinder dataset Ŝ_i, the posterior a mixture of them, certified with the sampled bound at
-δ + δ′ (``pac_certify.gaussian_prior``). ES starts at the latent prior's mean μ = 0 with
-σ = 0.3: with the shipped network, draws from the whole latent prior N(0, I) fail on ~80 % of
-cylinders while z = 0 fails on ~60 % (the decoder is most accurate near the prior's centre), so
-the search starts concentrated there.
+δ + δ′ (``pac_certify.gaussian_prior``). ES starts at the latent prior's mean μ = 0 (the
+planner's pinch halfway into the hole, 2 cm deep) with σ = 0.5: draws from the whole latent
+prior N(0, I) fail on ~20-30 % of cylinders, because the planner's family holds pinches that
+cannot work (a pad at the wall, fingertips at the rim).
+
+The real environments of ``demo``, ``laptop`` and ``paper`` are drawn with seeds (``real.seed``
+101, 102, 103) that were never used while the network, the planner's family or these settings
+were chosen (that was done on cylinders and on other draws of mugs), so the certified sets are
+independent of every choice made before them.
 
 Rollouts per run ≈ ES          m · (iterations · (2·pairs + 1) + 1) · l
                  + baseline ES the same again (its datasets are l real mugs)
@@ -45,7 +50,7 @@ SMOKE = {
 DEMO = {
     "prior": {"m": 4, "l": 16, "seed": 0, **_GAUSSIAN},
     "es": {**_ES, "iterations": 8, "pairs": 4},
-    "real": {"n_envs": 150, "n_test": 150, "seed": 1},
+    "real": {"n_envs": 150, "n_test": 150, "seed": 101},
     "certify": {
         "delta": 0.009,
         "delta_prime": 0.001,
@@ -62,7 +67,7 @@ DEMO = {
 LAPTOP = {
     "prior": {"m": 10, "l": 20, "seed": 0, **_GAUSSIAN},
     "es": {**_ES, "iterations": 12, "pairs": 4},
-    "real": {"n_envs": 500, "n_test": 300, "seed": 1},
+    "real": {"n_envs": 500, "n_test": 300, "seed": 102},
     "certify": {
         "delta": 0.009,
         "delta_prime": 0.001,
@@ -79,7 +84,7 @@ LAPTOP = {
 PAPER = {
     "prior": {"m": 50, "l": 50, "seed": 0, **_GAUSSIAN},
     "es": {**_ES, "iterations": 30, "pairs": 8},
-    "real": {"n_envs": 500, "n_test": 1000, "seed": 1},
+    "real": {"n_envs": 500, "n_test": 1000, "seed": 103},
     "certify": {
         "delta": 0.009,
         "delta_prime": 0.001,
