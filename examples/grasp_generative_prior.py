@@ -5,8 +5,8 @@ A Franka Panda hand grasps mugs seen by an overhead depth camera (PyBullet) and 
 image and a latent z ∈ R¹⁰, its weights learned on generated hollow cylinders only and frozen
 (``simulators.grasp.network``; their SHA-256 is in the certificate). The generative model D_gen
 makes hollow cylinders; ES (algorithm A) trains one Gaussian over z on each of m synthetic
-cylinder datasets, starting from the untrained latent prior N(0, I); those m Gaussians are the
-prior policies, frozen before any real mug is drawn. The "real" environments are the shipped
+cylinder datasets, starting at the untrained latent prior's mean z = 0 with σ = 0.5; those m
+Gaussians are the prior policies, frozen before any real mug is drawn. The "real" environments are the shipped
 procedural mugs (500 by default). The posterior is a mixture of the Gaussian priors, certified
 with the sampled PAC-Bayes bound (confidence 1 − δ − δ′), next to the data-splitting baseline of
 Veer et al. 2020 and the failure rate on held-out mugs.
@@ -23,11 +23,12 @@ renders certificate.html / .md). Re-running the same command resumes an interrup
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from decimal import ROUND_CEILING, ROUND_FLOOR, Decimal
 
 import simulators
-from pac_certify import experiment_config, run_experiment
+from pac_certify import InvalidInputError, experiment_config, run_experiment
 
 
 def up(x: float, decimals: int = 4) -> str:
@@ -108,4 +109,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    try:
+        raise SystemExit(main())
+    except InvalidInputError as err:  # bad input: one line, exit 2 (as the CLI does)
+        print(f"error: {err}", file=sys.stderr)
+        raise SystemExit(2) from None

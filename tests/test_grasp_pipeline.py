@@ -203,6 +203,29 @@ def test_the_example_script_resumes_the_run_and_prints_the_three_results(smoke):
     assert f"the latent prior's mean z = 0: {summary['initial_test_cost']:.3f}" in out
 
 
+def test_the_example_script_reports_bad_input_in_one_line(tmp_path):
+    import subprocess
+    import sys
+
+    from conftest import REPO, _env
+
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("mine")
+    script = str(REPO / "examples" / "grasp_generative_prior.py")
+    proc = subprocess.run(
+        [sys.executable, script, "--preset", "smoke", "--out", str(foreign)],
+        capture_output=True,
+        text=True,
+        env=_env(),
+        timeout=300,
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip().count("\n") == 0  # one line, no traceback
+    assert "not a pac-certify run folder" in proc.stderr
+    assert sorted(p.name for p in foreign.iterdir()) == ["notes.txt"]  # nothing written
+
+
 def test_the_sampled_run_verifies(smoke, run_cli):
     root, _, cert = smoke
     assert cert["comparisons"]["data_splitting"]["bound_kind"] == "pac-bayes-sampled"
