@@ -6,10 +6,10 @@ image and a latent z ∈ R¹⁰, its weights learned on generated hollow cylinde
 (``simulators.grasp.network``; their SHA-256 is in the certificate). The generative model D_gen
 makes hollow cylinders; ES (algorithm A) trains one Gaussian over z on each of m synthetic
 cylinder datasets, starting at the untrained latent prior's mean z = 0 with σ = 0.5; those m
-Gaussians are the prior policies, frozen before any real mug is drawn. The "real" environments are the shipped
-procedural mugs (500 by default). The posterior is a mixture of the Gaussian priors, certified
-with the sampled PAC-Bayes bound (confidence 1 − δ − δ′), next to the data-splitting baseline of
-Veer et al. 2020 and the failure rate on held-out mugs.
+Gaussians are the prior policies, frozen before any real mug is drawn. The "real" environments
+are the shipped procedural mugs (500 by default). The posterior is a mixture of the Gaussian
+priors, certified with the sampled PAC-Bayes bound (confidence 1 − δ − δ′), next to the
+data-splitting baseline of Veer et al. 2020 and the failure rate on held-out mugs.
 
     python examples/grasp_generative_prior.py --preset smoke --out runs/grasp-smoke
     python examples/grasp_generative_prior.py --preset demo --out runs/grasp-demo      # ≤ 10 min
