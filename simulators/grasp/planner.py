@@ -47,8 +47,10 @@ __all__ = [
 
 LATENT_DIM = 10
 MIN_HOLE = 0.013  # m: a finger (17.5 × 14 mm at the tip) fits a hole of this radius
-INSIDE_RANGE = (0.0, 1.0)  # the inner pad's share of the way from the inner wall to the axis
-DEPTH_RANGE = (0.0, 0.04)  # m: fingertips below the rim
+#: the inner pad's share f of the way from the inner wall to the axis, and the fingertips' depth
+#: below the rim (m), that u ~ N(0, I) spreads uniformly over
+INSIDE_RANGE = (0.0, 1.0)
+DEPTH_RANGE = (0.0, 0.04)
 
 
 @dataclass(frozen=True)

@@ -34,7 +34,7 @@ _REACH = 0.12
 class Observation:
     """What the policy and the controller take from one depth image."""
 
-    encoding: np.ndarray  # the network's image encoding (48,)
+    encoding: np.ndarray  # the network's image encoding (128,)
     top: float  # height of the highest point seen above the table, m
 
 
