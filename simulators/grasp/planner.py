@@ -33,6 +33,7 @@ import numpy as np
 from scipy.special import ndtr, ndtri
 
 from .camera import DepthCamera
+from .network import LATENT_DIM
 from .robot import FINGER_OPEN
 from .shapes import hollow_cylinder, sample_cylinder_dims
 
@@ -45,7 +46,6 @@ __all__ = [
     "planner_latent",
 ]
 
-LATENT_DIM = 10
 MIN_HOLE = 0.013  # m: a finger (17.5 × 14 mm at the tip) fits a hole of this radius
 #: the inner pad's share f of the way from the inner wall to the axis, and the fingertips' depth
 #: below the rim (m), that u ~ N(0, I) spreads uniformly over
