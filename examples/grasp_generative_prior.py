@@ -1,15 +1,19 @@
 """The paper's mug-grasping example (§V-B): a generative-model prior certified on real mugs.
 
-A Franka Panda grasps mugs seen by an overhead depth camera (PyBullet). The generative model
-D_gen makes hollow cylinders; ES (algorithm A) trains one Gaussian policy over the latent z of a
-fixed grasp network on each of m synthetic cylinder datasets; those m Gaussians are the prior
-policies, frozen before any real mug is drawn. The "real" environments are the shipped procedural
-mugs. The posterior is a mixture of the Gaussian priors, certified with the sampled PAC-Bayes
-bound (confidence 1 − δ − δ′), next to the data-splitting baseline of Veer et al. 2020 and the
-failure rate on held-out mugs.
+A Franka Panda hand grasps mugs seen by an overhead depth camera (PyBullet) and must lift them
+10 cm and hold them 2 s. The policy is the paper's: a convolutional network of the 128×128 depth
+image and a latent z ∈ R¹⁰, its weights learned on generated hollow cylinders only and frozen
+(``simulators.grasp.network``; their SHA-256 is in the certificate). The generative model D_gen
+makes hollow cylinders; ES (algorithm A) trains one Gaussian over z on each of m synthetic
+cylinder datasets, starting at the untrained latent prior's mean z = 0 with σ = 0.5; those m
+Gaussians are the prior policies, frozen before any real mug is drawn. The "real" environments
+are the shipped procedural mugs (500 by default). The posterior is a mixture of the Gaussian
+priors, certified with the sampled PAC-Bayes bound (confidence 1 − δ − δ′), next to the
+data-splitting baseline of Veer et al. 2020 and the failure rate on held-out mugs.
 
     python examples/grasp_generative_prior.py --preset smoke --out runs/grasp-smoke
-    python examples/grasp_generative_prior.py --preset laptop --out runs/grasp-laptop
+    python examples/grasp_generative_prior.py --preset demo --out runs/grasp-demo      # ≤ 10 min
+    python examples/grasp_generative_prior.py --preset laptop --out runs/grasp-laptop  # ≤ 45 min
 
 is the same as ``pac-certify run --task grasp --preset laptop --out runs/grasp-laptop`` (which also
 renders certificate.html / .md). Re-running the same command resumes an interrupted run. Needs the
@@ -23,11 +27,8 @@ import sys
 import time
 from decimal import ROUND_CEILING, ROUND_FLOOR, Decimal
 
-from pac_certify.config import resolve_config
-from pac_certify.executors import make_executor
-from pac_certify.pipeline import run_pipeline
-from pac_certify.store import RunStore
-from simulators import RegisteredTask
+import simulators
+from pac_certify import InvalidInputError, experiment_config, run_experiment
 
 
 def up(x: float, decimals: int = 4) -> str:
@@ -42,38 +43,20 @@ def down(x: float, decimals: int = 4) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--preset", default="smoke", help="smoke (~1 min), laptop, paper")
+    parser.add_argument("--preset", default="smoke", help="smoke, demo, laptop, paper")
     parser.add_argument("--out", required=True, help="run folder (created, or resumed)")
-    parser.add_argument("--backend", default="process", help="serial, process, dask or ray")
+    parser.add_argument("--backend", default="process", help="serial, process or dask")
     parser.add_argument("--workers", type=int, default=0, help="worker processes (0: all cores)")
     args = parser.parse_args(argv)
 
-    import simulators
-
-    with simulators.make("grasp") as task:  # fails here, naming the extra, without pybullet
-        presets = task.presets()
-    config = resolve_config(
-        {"task": "grasp", "preset": args.preset},
-        presets=presets,
-        overrides={"execution": {"backend": args.backend, "workers": args.workers}},
+    config = experiment_config(
+        "grasp",
+        preset=args.preset,
+        execution={"backend": args.backend, "workers": args.workers},
+        resolve=simulators.resolve_task,
     )
     start = time.perf_counter()
-    with (
-        RunStore(
-            args.out,
-            config_hash=config.hash,
-            identity=config.identity(),
-            config_toml=config.to_toml(),
-        ) as store,
-        make_executor(args.backend, workers=args.workers) as executor,
-    ):
-        result = run_pipeline(
-            config,
-            task_factory=RegisteredTask.of("grasp", config["task_params"]),
-            executor=executor,
-            store=store,
-            log=lambda message: print(f"  {message}", file=sys.stderr),
-        )
+    result = run_experiment(config, args.out, resolve=simulators.resolve_task)
     elapsed = time.perf_counter() - start
 
     cert = result.certificate
@@ -90,6 +73,8 @@ def main(argv: list[str] | None = None) -> int:
         f"empirical cost {cert.emp_cost:.4f} (estimated), KL(q‖q0) = {cert.kl:.4f}"
     )
     print(f"  posterior weights q = [{', '.join(f'{w:.3f}' for w in cert.q)}]")
+    network = cert.provenance.get("task_fingerprint", {}).get("grasp_network_sha256", "?")
+    print(f"  grasp network weights sha256 {network}")
 
     base = cert.comparisons.get("data_splitting")
     if base:
@@ -109,7 +94,10 @@ def main(argv: list[str] | None = None) -> int:
             "with the bound)"
         )
         priors = ", ".join(f"{c:.3f}" for c in result.prior_test_costs)
-        print(f"  each prior policy: {priors}; untrained z = 0: {result.initial_test_cost:.3f}")
+        print(
+            f"  each prior policy: {priors}; the latent prior's mean z = 0: "
+            f"{result.initial_test_cost:.3f}"
+        )
 
     rate = result.rollouts_per_s
     print(
@@ -121,4 +109,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    try:
+        raise SystemExit(main())
+    except InvalidInputError as err:  # bad input: one line, exit 2 (as the CLI does)
+        print(f"error: {err}", file=sys.stderr)
+        raise SystemExit(2) from None

@@ -23,7 +23,7 @@ from conftest import REPO
 from test_hardening_runs import _alive_in_group
 
 from pac_certify.errors import InvalidInputError
-from simulators.grasp import export_mugs, shapes
+from simulators.grasp import export_mugs, mugs
 from simulators.grasp.export import MAX_EXPORT
 from simulators.grasp.meshes import MAX_VERTICES, MeshLibrary, load_mesh
 from simulators.grasp.task import GraspTask
@@ -35,7 +35,7 @@ def _obj(vertices, faces) -> str:
 
 
 def _mug_obj() -> str:
-    g = shapes.mug(0)
+    g = mugs.mug(0)
     return _obj(g.vertices, g.faces)
 
 
@@ -106,11 +106,11 @@ def test_a_nan_vertex_is_refused_naming_it(tmp_path):
     assert "(vertex 1: 'v nan 0 0')" in message
     _refused("nan.obj", MeshLibrary, folder, cache_dir=tmp_path / "cache")
     # also a vertex no face uses, and in an ASCII STL
-    last = len(shapes.mug(0).vertices) + 1
+    last = len(mugs.mug(0).vertices) + 1
     (tmp_path / "inf.obj").write_text(_mug_obj() + "v 0 -inf 0\n")
     _refused(f"(vertex {last}: 'v 0 -inf 0')", load_mesh, tmp_path / "inf.obj")
     stl = tmp_path / "nan.stl"
-    shapes.mug(0).trimesh().export(str(stl), file_type="stl_ascii")
+    mugs.mug(0).trimesh().export(str(stl), file_type="stl_ascii")
     lines = stl.read_text().splitlines()
     k = next(i for i, line in enumerate(lines) if line.strip().startswith("vertex"))
     lines[k] = "vertex 0.01 NaN 0"
@@ -143,7 +143,7 @@ def test_random_bytes_and_lying_stl_headers_are_refused_without_a_missing_module
     (tmp_path / "short.stl").write_bytes(b"\x01\x02")
     _refused("is not an STL file", load_mesh, tmp_path / "short.stl")
     # the same mug as binary and as ASCII STL loads
-    mesh = shapes.mug(0).trimesh()
+    mesh = mugs.mug(0).trimesh()
     mesh.export(str(tmp_path / "mug.stl"))
     mesh.export(str(tmp_path / "mug_ascii.stl"), file_type="stl_ascii")
     binary, ascii_ = load_mesh(tmp_path / "mug.stl"), load_mesh(tmp_path / "mug_ascii.stl")

@@ -9,7 +9,7 @@ from pac_certify._validate import check_positive_int
 from pac_certify.errors import InvalidInputError
 from pac_certify.store import atomic_write
 
-from .shapes import MUG_SET, mug
+from .mugs import MUG_SET, mug
 
 __all__ = ["MAX_EXPORT", "export_mugs", "write_obj"]
 
@@ -41,7 +41,7 @@ def export_mugs(out_dir: str | os.PathLike, n: int = 500, *, overwrite: bool = F
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise InvalidInputError(f"out_dir {str(out)!r} exists and is not a directory")
-    paths = [out / f"mug-{i:04d}.obj" for i in range(count)]  # shapes.mug(i).name + ".obj"
+    paths = [out / f"mug-{i:04d}.obj" for i in range(count)]  # mugs.mug(i).name + ".obj"
     existing = [p for p in paths if p.exists()]
     if existing and not overwrite:
         raise InvalidInputError(
@@ -56,6 +56,7 @@ def export_mugs(out_dir: str | os.PathLike, n: int = 500, *, overwrite: bool = F
             path,
             g.vertices,
             g.faces,
-            comment=f"pac-certify {MUG_SET} mug {i} ({info['profile']} body); metres, z up",
+            comment=f"pac-certify {MUG_SET} mug {i} ({info['profile']} body, {info['handle']} "
+            "handle); metres, z up",
         )
     return paths
