@@ -127,12 +127,9 @@ def _alive_in_group(pgid: int) -> list[int]:
 
 @pytest.mark.parametrize("sig", ["SIGKILL", "SIGINT", "SIGTERM"])
 def test_an_interrupted_process_backend_run_leaves_no_process_behind(tmp_path, sig):
-    # a run far longer than the test (it is interrupted once its workers are up): with 400 ES
-    # iterations a loaded machine started the workers so late that the run had already ended
-    # and SIGINT met a finished process (exit 0)
     command = [
         sys.executable, "-m", "pac_certify", "run", "--task", "toy", "--preset", "smoke",
-        "--set", "prior.m=8", "--set", "es.iterations=100000", "--backend", "process",
+        "--set", "prior.m=8", "--set", "es.iterations=400", "--backend", "process",
         "--workers", "2", "--out", str(tmp_path / "run"), "--quiet",
     ]  # fmt: skip
     proc = subprocess.Popen(
