@@ -15,9 +15,9 @@ draws
 
 (Φ the standard normal CDF). The family is deliberately wider than what works: a pad at the
 inner wall lands on the rim, one at the axis of a narrow hole leaves the finger's back against
-the far wall, fingertips at the rim close on nothing. Which members
-succeed on cylinders is for algorithm A (ES over the network's latent) to find, and which succeed
-on the real mugs for the PAC-Bayes posterior. Nothing here knows about mugs.
+the far wall, fingertips at the rim close on nothing. Which members succeed on cylinders is for
+algorithm A (ES over the network's latent) to find, and which succeed on the real mugs for the
+PAC-Bayes posterior. Nothing here knows about mugs.
 
 ``demonstration_set`` renders the depth images the network is trained on (with the task's own
 camera and scene) next to each image's latents and planner grasps.
@@ -42,7 +42,6 @@ __all__ = [
     "PlannerGrasp",
     "demonstration_set",
     "planner_grasp",
-    "planner_grasps",
     "planner_latent",
 ]
 
@@ -98,15 +97,6 @@ def planner_latent(angle: float, inside: float, depth: float) -> np.ndarray:
             raise ValueError(f"{value!r} is outside the planner's range ({lo}, {hi})")
         u[i] = float(ndtri((value - lo) / (hi - lo)))
     return u
-
-
-def planner_grasps(
-    rng: np.random.Generator, dims: Mapping[str, float], x: float, y: float, k: int
-) -> np.ndarray:
-    """``k`` planner grasps (x, y, fingertip height, yaw) at latents u ~ N(0, I)."""
-    return np.array(
-        [planner_grasp(dims, rng.standard_normal(LATENT_DIM)).world(x, y) for _ in range(k)]
-    )
 
 
 @dataclass(frozen=True)

@@ -150,6 +150,7 @@ class _Gripper:
             )
 
     def finger_speed(self) -> float:
+        """The faster finger's joint speed, m/s."""
         states = pb.getJointStates(self.body, self.fingers, physicsClientId=self.client)
         return max(abs(s[1]) for s in states)
 

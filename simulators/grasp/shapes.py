@@ -40,8 +40,8 @@ DENSITY = 1000.0
 #: the largest outer radius a generated cylinder may have (it must fit the camera's view)
 MAX_CYLINDER_RADIUS = 0.06
 CYLINDER_SECTORS = 12
-#: the generator's parameters (``sample_cylinder_dims``): the outer radius spans 1.8–5 cm like
-#: the mugs' rims, the hole always fits a finger, heights 5–10 cm
+#: the generator's parameters (``sample_cylinder_dims``): inner radius 1.5–3 cm (the hole always
+#: fits a finger), outer radius up to 6 cm, heights 6–12 cm (spanning the mugs' 6–13 cm)
 GENERATOR_DEFAULTS = {"max_inner_radius": 0.03, "min_inner_radius": 0.015, "min_wall": 0.003}
 _MESH_SECTIONS = 40  # angular resolution of the rendered meshes
 
