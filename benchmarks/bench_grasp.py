@@ -3,6 +3,7 @@ same grasps in a slow reference episode.
 
     PYTHONPATH=. python benchmarks/bench_grasp.py                 # ~2 min on one core
     PYTHONPATH=. python benchmarks/bench_grasp.py --fidelity 200  # + outcome agreement (~10 min)
+    PYTHONPATH=. python benchmarks/bench_grasp.py --fidelity 200 --grasps network
 
 One process, one core; every time is CPU time (``time.process_time``) beside wall time, so a
 loaded machine inflates the wall column, not the CPU one. Rows:
@@ -15,7 +16,8 @@ loaded machine inflates the wall column, not the CPU one. Rows:
 - **reference episode** (same run, same grasps): 480 Hz, 100 solver iterations, the hold at
   480 Hz too; the ratio is its CPU time over the default's;
 - camera render, network encoding and decoding alone; V-HACD build vs cache hit;
-- ``--fidelity N``: on N random grasps around the planner's (cylinders and mugs), how often the
+- ``--fidelity N``: on N random grasps around the planner's (cylinders and mugs; with
+  ``--grasps network`` the network's grasps for z ~ N(0, I) instead), how often the
   outcome equals the reference's (agreements, optimistic and pessimistic errors, and which of the
   reference's outcomes — success, miss or slip, after a rim landing or not — the disagreements
   were) for the speed levers added one by one (``FIDELITY_RUNS``), the
@@ -39,7 +41,7 @@ import numpy as np
 from simulators.grasp import GraspTask, export_mugs, mugs, shapes
 from simulators.grasp.meshes import MeshLibrary
 from simulators.grasp.network import LATENT_DIM
-from simulators.grasp.policy import observe
+from simulators.grasp.policy import command, observe
 from simulators.grasp.scene import EpisodeSettings, Grasp, GraspScene
 
 #: every step simulated: no kinematic free-space motion, no early end of a decided failure, the
@@ -126,6 +128,23 @@ def _grasps(n: int, seed: int):
     return rows
 
 
+def _network_grasps(n: int, seed: int):
+    """The same kind of objects and poses, each grasped where the network puts z ~ N(0, I)
+    (the grasps ES and the cost matrices try)."""
+    task = GraspTask()
+    scene = task._scene_()
+    rows = []
+    for g, key, (x, y, yaw), _ in _grasps(n, seed):
+        scene.place_object(key, g, x, y, yaw)
+        observation = observe(
+            task.camera.normalise(scene.render_depth()), task.camera, task.network
+        )
+        z = np.random.default_rng([seed, len(rows)]).standard_normal(LATENT_DIM)
+        rows.append((g, key, (x, y, yaw), command(observation, z, task.camera, task.network)))
+    task.close()
+    return rows
+
+
 def _outcomes(scene: GraspScene, rows, shift: float = 0.0) -> tuple[list, Clock]:
     """Outcomes of ``rows``; the clock times ``execute`` alone (not placing the object)."""
     out, cpu, wall = [], 0.0, 0.0
@@ -183,8 +202,8 @@ def _kind(outcome) -> str:
     return f"{kind} after a rim landing" if outcome.guarded_stop else kind
 
 
-def bench_fidelity(n: int) -> dict:
-    rows = _grasps(n, seed=7)
+def bench_fidelity(n: int, source: str = "planner") -> dict:
+    rows = _grasps(n, seed=7) if source == "planner" else _network_grasps(n, seed=7)
     scene = GraspScene(settings=REFERENCE)
     reference, clock = _outcomes(scene, rows)
     scene.close()
@@ -210,6 +229,7 @@ def bench_fidelity(n: int) -> dict:
         }
     return {
         "n": n,
+        "grasps": source,
         "reference_success": float(ref.mean()),
         "reference_kinds": dict(Counter(kinds)),
         "runs": runs,
@@ -256,6 +276,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=40, help="environments per rollout benchmark")
     ap.add_argument("--fidelity", type=int, default=0, help="random grasps for the agreement")
+    ap.add_argument(
+        "--grasps",
+        choices=("planner", "network"),
+        default="planner",
+        help="the fidelity's grasps: random around the planner's, or the network's with z ~ N(0, I)",
+    )
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     result = {
@@ -265,7 +291,7 @@ def main() -> None:
         "vhacd": bench_vhacd(),
     }
     if args.fidelity:
-        result["fidelity"] = bench_fidelity(args.fidelity)
+        result["fidelity"] = bench_fidelity(args.fidelity, args.grasps)
     if args.json:
         print(json.dumps(result, indent=2))
         return
@@ -296,7 +322,7 @@ def main() -> None:
     if "fidelity" in result:
         f = result["fidelity"]
         kinds = ", ".join(f"{k} {v}" for k, v in sorted(f["reference_kinds"].items()))
-        print(f"fidelity  : {f['n']} grasps; the reference's outcomes: {kinds}")
+        print(f"fidelity  : {f['n']} grasps ({f['grasps']}'s); the reference's outcomes: {kinds}")
         print(
             f"{'':10s} {'episode':34s} {'CPU ms':>7s} {'agree':>7s} {'optim.':>7s} "
             f"{'pessim.':>7s}  physics CPU ms; disagreements by the reference's outcome"

@@ -143,25 +143,36 @@ def test_mugs_differ_from_the_generator_cylinders():
     assert _footprint_fill(cylinder) == pytest.approx(0.75, abs=1e-9)
 
 
-@pytest.mark.parametrize("g", MUGS[:8], ids=lambda g: g.name)
+CURVED = [g for g in MUGS if mugs.mug_params(g.info["index"]).curved][:4]
+STRAIGHT = [g for g in MUGS if not mugs.mug_params(g.info["index"]).curved][:4]
+
+
+@pytest.mark.parametrize("g", CURVED + STRAIGHT, ids=lambda g: g.name)
 def test_convex_parts_cover_the_mug_and_keep_its_inside_free(g):
+    from scipy.spatial import Delaunay
+
     hull_points = np.vstack(g.convex_parts)
     lo, hi = g.vertices.min(axis=0), g.vertices.max(axis=0)
     assert np.allclose(hull_points.min(axis=0), lo, atol=2e-3)
     assert np.allclose(hull_points.max(axis=0), hi, atol=2e-3)
-    # points on the mug's axis above the bottom (where an inner finger goes) are in no part
     p = mugs.mug_params(g.info["index"])
-    heights = np.linspace(p.bottom + 0.002, p.height - 0.002, 20)
-    inner = p.outer_radius(heights) - p.wall
-    from scipy.spatial import Delaunay
-
+    # an upright mug stands on one part (the solid bottom), not on every wall sector
+    assert sum(part[:, 2].min() < 1e-3 for part in g.convex_parts) == 1
+    # where a finger can go (the top FINGER_ZONE), the inside is free up to the parts' stated
+    # accuracy: the chord along z (WALL_CHORD) plus the chord of a sector's arc, at its middle
+    zone = np.linspace(max(p.bottom, p.height - mugs.FINGER_ZONE) + 0.002, p.height - 0.002, 25)
+    inner = p.outer_radius(zone) - p.wall
+    arc_gap = inner * (1.0 - math.cos(math.pi / mugs.MUG_SECTORS))
+    # below it the mug is still a cup: its axis is free down to the bottom
+    floor = np.linspace(p.bottom + 0.002, p.height - 0.002, 25)
     for part in g.convex_parts:
         tri = Delaunay(part)
-        for z, r in zip(heights, inner, strict=True):
-            # 2.5 mm inside the inner wall, at the angle of the part's middle
-            a = math.atan2(part[:, 1].mean(), part[:, 0].mean())
-            probe = [(r - 0.0025) * math.cos(a), (r - 0.0025) * math.sin(a), z]
-            assert tri.find_simplex(probe) < 0, (g.name, z)
+        a = math.atan2(part[:, 1].mean(), part[:, 0].mean())
+        for z, r, gap in zip(zone, inner, arc_gap, strict=True):
+            probe = r - gap - mugs.WALL_CHORD - 3e-4
+            assert tri.find_simplex([probe * math.cos(a), probe * math.sin(a), z]) < 0, (g.name, z)
+        for z in floor:
+            assert tri.find_simplex([0.0, 0.0, z]) < 0, (g.name, z)
 
 
 def test_export_and_load_round_trip(tmp_path):

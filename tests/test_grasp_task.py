@@ -57,9 +57,28 @@ def test_a_rim_pinch_lifts_and_holds_the_tube_10_cm(scene):
         assert outcome.held
         assert not outcome.on_table
         assert 0.09 < outcome.object_bottom < 0.11  # it followed the hand up by ~10 cm
-        # the whole episode was simulated: descent, close, a 0.5 s lift and the 2 s hold
+        # the whole episode was simulated: descent, close, the lift and the 2 s hold
         hold = round(s.hold_time / s.hold_time_step)
         assert outcome.steps > round(s.lift_time / s.time_step) + hold
+
+
+def test_the_approach_starts_at_rest_3_cm_above_the_slow_descent():
+    """The pre-grasp pose: the fast approach covers 3 cm, the slow descent the rest."""
+    s = EpisodeSettings(stop_when_decided=False)
+    assert s.start_above_descent == 0.03
+    scene = GraspScene(settings=s)
+    try:
+        scene.place_object("typical", TYPICAL, 0.5, 0.0, 0.3)
+        scene.phase_steps.clear()
+        depth = 0.02
+        grasp = Grasp(0.552, 0.0, TYPICAL.top_height - depth, 0.0)  # _pinch's, at phi = 0
+        outcome = scene.execute(grasp, TYPICAL.top_height)
+        fast = math.ceil(s.start_above_descent / (s.approach_speed * s.time_step) - 1e-9)
+        slow = math.ceil((s.approach_margin + depth) / (s.descend_speed * s.time_step) - 1e-9)
+        assert not outcome.guarded_stop
+        assert scene.phase_steps["approach"] == fast + slow
+    finally:
+        scene.close()
 
 
 def test_a_grasp_beside_or_above_the_object_fails(scene):

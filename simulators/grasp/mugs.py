@@ -24,6 +24,7 @@ handle as hulls of consecutive tube rings.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -46,7 +47,7 @@ __all__ = [
 
 #: version tag of the procedural mug set; stored in every spec so a changed generator never
 #: silently reinterprets an old spec
-MUG_SET = "procedural-v2"
+MUG_SET = "procedural-v3"
 MUG_SET_SEED = 20_240_611
 PROFILES = ("straight", "tapered", "bulged", "flared", "waisted")
 HANDLE_KINDS = ("round", "squared", "loop", "angular", "small")
@@ -56,6 +57,10 @@ _PROFILE_POINTS = 25  # z samples of the profile
 _HANDLE_POINTS = 25  # samples of the handle's centre line
 _HANDLE_SIDES = 10
 _MAX_MASS = 0.6
+#: how deep below the rim the wall's collision parts follow a curved profile closely
+FINGER_ZONE = 0.07
+#: the most a wall band's hull may stray from a curved profile, m
+WALL_CHORD = 0.001
 
 
 @dataclass(frozen=True)
@@ -231,33 +236,71 @@ def _tube(centre: np.ndarray, radius: float, sides: int) -> tuple[np.ndarray, np
     return vertices, np.vstack(faces), rings
 
 
+def _chord_gap(p: MugParams, z0: float, z1: float) -> float:
+    """Largest radial gap between the profile r(z) on [z0, z1] and the chord between its ends
+    (what the hull of a wall band there adds to or cuts from the wall)."""
+    z = np.linspace(z0, z1, 17)
+    r = p.outer_radius(z)
+    chord = r[0] + (r[-1] - r[0]) * (z - z0) / (z1 - z0)
+    return float(np.abs(r - chord).max())
+
+
+def _band_edges(p: MugParams) -> list[float]:
+    """Heights that split the wall (from the bottom's top up to the rim) into bands.
+
+    In the top ``FINGER_ZONE`` (as deep as a finger can reach: the network's grasps stay within
+    ~5.3 cm of the top, the planner's within 4 cm) the bands are short enough that a band's hull
+    is within ``WALL_CHORD`` of the profile; below it, where only a tilting mug can touch
+    anything, the wall is one band (its hull fills in a curved profile's inside).
+    """
+    if not p.curved:  # a straight or tapered wall's hulls are exact
+        return [p.bottom, p.height]
+    zone = max(p.bottom, p.height - FINGER_ZONE)
+    edges = [p.height]
+    while edges[-1] > zone + 1e-9:
+        top, low = edges[-1], zone
+        while _chord_gap(p, low, top) > WALL_CHORD:
+            low = 0.5 * (low + top)
+        edges.append(low)
+    if zone > p.bottom + 1e-9:
+        edges.append(p.bottom)
+    return edges[::-1]
+
+
 def _wall_parts(p: MugParams) -> list[np.ndarray]:
-    """Convex collision parts of the wall: sectors × height bands, and the bottom slab."""
-    n_bands = 5 if p.curved else 1
-    edges = np.linspace(0.0, p.height, n_bands + 1)
+    """Convex collision parts: the bottom, and the wall as sectors × height bands.
+
+    The bottom is one solid slab, the mug's full outer section from the table to the inside
+    floor, so an upright mug touches the table with a single convex part (a few contacts, not one
+    manifold per wall sector); the wall's sectors stand on it.
+    """
     parts = []
-    for b in range(n_bands):
-        z0, z1 = edges[b], edges[b + 1]
-        z_out = np.linspace(z0, z1, 6 if p.curved else 2)
-        z_in = np.linspace(max(z0, p.bottom), z1, 6 if p.curved else 2)
-        if z1 <= p.bottom:
-            z_in = np.array([p.bottom, p.bottom])
-        r_out = p.outer_radius(z_out)
-        r_in = p.outer_radius(z_in) - p.wall
+    angles = math.pi * np.arange(2 * MUG_SECTORS) / MUG_SECTORS  # sector edges and middles
+    slab_z = np.array([0.0, p.bottom])
+    slab_r = p.outer_radius(slab_z)
+    parts.append(
+        np.array(
+            [
+                (r * math.cos(a), r * math.sin(a), z)
+                for r, z in zip(slab_r, slab_z, strict=True)
+                for a in angles
+            ]
+        )
+    )
+    edges = _band_edges(p)
+    for z0, z1 in itertools.pairwise(edges):
+        z = np.linspace(z0, z1, 6 if p.curved else 2)
+        r_out, r_in = p.outer_radius(z), p.outer_radius(z) - p.wall
         for k in range(MUG_SECTORS):
             a0, a1 = 2.0 * math.pi * k / MUG_SECTORS, 2.0 * math.pi * (k + 1) / MUG_SECTORS
             am = 0.5 * (a0 + a1)
             pts = [
-                (r * math.cos(a), r * math.sin(a), z)
-                for r_list, z_list, angles in ((r_out, z_out, (a0, am, a1)), (r_in, z_in, (a0, a1)))
-                for r, z in zip(r_list, z_list, strict=True)
-                for a in angles
+                (r * math.cos(a), r * math.sin(a), zz)
+                for r_list, sector_angles in ((r_out, (a0, am, a1)), (r_in, (a0, a1)))
+                for r, zz in zip(r_list, z, strict=True)
+                for a in sector_angles
             ]
             parts.append(np.array(pts))
-    disc = 2.0 * math.pi * np.arange(MUG_SECTORS) / MUG_SECTORS
-    r_base = float(p.outer_radius(0.0)) - 0.5 * p.wall
-    base = [(r_base * math.cos(a), r_base * math.sin(a), z) for z in (0.0, p.bottom) for a in disc]
-    parts.append(np.array(base))
     return parts
 
 

@@ -10,8 +10,9 @@ outcome does not depend on what the process simulated before.
 The episode (``GraspScene.execute``), every motion simulated at ``EpisodeSettings.time_step``:
 
 1. the camera image is taken of the initial scene (the gripper is invisible to the camera);
-2. the open gripper starts at rest at ``start_height`` above the grasp point, in free space above
-   any object the task accepts (checked: it must touch nothing);
+2. the open gripper starts at rest above the grasp point, ``start_above_descent`` (3 cm) above
+   where the slow descent begins (never above ``start_height``), in free space (checked: it must
+   touch nothing);
 3. **approach** straight down at ``approach_speed`` to ``approach_margin`` above the top of the
    object *as the camera saw it*, then **descend** at ``descend_speed`` to the grasp height; both
    are guarded moves: they stop where the gripper presses down on the object or the table with
@@ -83,7 +84,11 @@ class EpisodeSettings:
     time_step: float = 1.0 / 120.0
     solver_iterations: int = 50
     solver_residual: float = 1e-7  # the solver stops iterating once its residual is below this
-    start_height: float = 0.22  # fingertips above the table where the approach starts
+    start_height: float = 0.22  # fingertips above the table: the highest start of the approach
+    #: the approach starts at rest this far above where the slow descent begins (the pre-grasp
+    #: pose; None: at ``start_height``); the fast approach above it is free space, whose
+    #: simulation decides nothing
+    start_above_descent: float | None = 0.03
     approach_speed: float = 0.3
     approach_margin: float = 0.02  # the slow descent starts this far above the observed top
     descend_speed: float = 0.1
@@ -94,7 +99,7 @@ class EpisodeSettings:
     still_speed: float = 0.005  # m/s: the close ends once the fingers are slower than this...
     still_steps: int = 3  # ...for this many steps
     lift_height: float = 0.10  # the paper lifts by 10 cm
-    lift_time: float = 0.5
+    lift_time: float = 0.3  # peak 0.52 m/s, 5.5 m/s² (a Panda: 1.7 m/s, 13 m/s²)
     hold_time: float = 2.0
     #: the static hold runs at this coarser step (None: ``time_step``): on 100 random grasps the
     #: outcomes were identical to holding at 120 Hz (``bench_grasp.py --fidelity``)
@@ -431,16 +436,17 @@ class GraspScene:
 
         x, y, yaw = float(grasp.x), float(grasp.y), float(grasp.yaw)
         goal = float(np.clip(grasp.height, 0.0, s.start_height))
-        robot.start(x, y, s.start_height, yaw)
+        slow_from = float(np.clip(observed_top + s.approach_margin, goal, s.start_height))
+        start = s.start_height
+        if s.start_above_descent is not None:
+            start = min(start, slow_from + s.start_above_descent)
+        robot.start(x, y, start, yaw)
         pb.performCollisionDetection(**c)
         if self._touching(self._object) or self._touching(self.table):
             raise RuntimeError(
-                f"the gripper's start pose {s.start_height} m above the table touches the scene"
+                f"the gripper's start pose {start:.3f} m above the table touches the scene"
             )
-        slow_from = float(np.clip(observed_top + s.approach_margin, goal, s.start_height))
-        z, stopped, steps = self._guarded_move(
-            x, y, yaw, s.start_height, slow_from, s.approach_speed
-        )
+        z, stopped, steps = self._guarded_move(x, y, yaw, start, slow_from, s.approach_speed)
         if not stopped:
             z, stopped, n = self._guarded_move(x, y, yaw, slow_from, goal, s.descend_speed)
             steps += n
