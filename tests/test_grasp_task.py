@@ -280,7 +280,9 @@ def test_rollouts_are_deterministic_across_history_and_processes(task):
         capture_output=True,
         text=True,
         cwd=REPO,
-        env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"},
+        # another BLAS kernel (OpenBLAS's generic SSE3 one): the network's sums differ in their
+        # last bits, the grasps and outcomes must not
+        env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin", "OPENBLAS_CORETYPE": "Prescott"},
         timeout=300,
     )
     assert proc.returncode == 0, proc.stderr
@@ -350,8 +352,8 @@ def test_the_planners_family_holds_good_and_bad_pinches(task):
         env = task.sample_generated(np.random.default_rng([12, i]))
         o, p = env["object"], env["pose"]
         dims = {k: o[k] for k in ("inner_radius", "outer_radius", "height")}
-        scene.place_object(f"planner{i}", task.geometry(o), p["x"], p["y"], p["yaw"])
         for name, inside in (("good", 0.5), ("bad", 0.05)):
+            scene.place_object(f"planner{i}", task.geometry(o), p["x"], p["y"], p["yaw"])
             u = planner_latent(angle=float(i), inside=inside, depth=0.025)  # any angle
             grasp = Grasp(*planner_grasp(dims, u).world(p["x"], p["y"]))
             outcomes[name].append(scene.execute(grasp, o["height"]).success)

@@ -1,7 +1,7 @@
 """``pac-certify export-mugs OUT_DIR [--n 10] [--force]``: the grasp task's mugs as OBJ files.
 
 The mugs are the grasp task's shipped "real" set (``simulators.grasp``, procedural set
-``procedural-v2``): mug i is a pure function of i. The files are in metres, z up, each mug standing
+``procedural-v3``): mug i is a pure function of i. The files are in metres, z up, each mug standing
 on z = 0; open them in any mesh viewer, or use them as the template for a folder of your own
 meshes (``task_params.real = "meshes"``). The plugin is reached lazily through the simulator
 registry; without its dependencies the command exits with status 2 naming the extra to install.

@@ -1,4 +1,4 @@
-"""The real set: procedural mugs as diverse as ShapeNet's (set ``procedural-v2``).
+"""The real set: procedural mugs as diverse as ShapeNet's (set ``procedural-v3``).
 
 Mug ``index`` is a pure function of ``[MUG_SET_SEED, index]`` (``mug_params``), so the set is
 shipped as code and regenerated bit for bit; ``export_mugs`` writes it as OBJ files. The ranges
@@ -16,10 +16,14 @@ follow what ShapeNet's mug category spans:
 
 Geometry: the body is a closed surface of revolution (``_revolve``) and the handle a capped tube
 (``_tube``) whose ends sink into the wall; both shells are watertight and overlap only inside the
-wall. Collision parts (what PyBullet touches) are exact for the outside and follow the inside to
-within ~1.5 mm: ``MUG_SECTORS`` wall sectors, each split into height bands where the profile
-curves (the hull of a band fills at most the chord of its inner profile), a bottom slab, and the
-handle as hulls of consecutive tube rings.
+wall. Collision parts (what PyBullet touches; ``v3`` since the layout changed): a solid bottom
+slab, the mug's whole outer section up to the inside floor, on which alone an upright mug stands
+(one contact manifold with the table instead of one per wall sector); ``MUG_SECTORS`` wall
+sectors standing on it, split into height bands where a curved profile needs them in the top
+``FINGER_ZONE`` (a band's hull strays at most ``WALL_CHORD`` from the profile; below the zone,
+out of the fingers' reach, one band, whose hull fills in a curved wall's inside); a sector's
+inner face is the chord of its arc (≤ 1.7 mm inside the wall at the middle); and the handle as
+hulls of consecutive tube rings. Mass and inertia come from the watertight mesh, not the parts.
 """
 
 from __future__ import annotations

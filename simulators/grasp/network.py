@@ -10,7 +10,8 @@ map (image, u) to the planner's grasp, so under z ~ N(0, I) it proposes the plan
 grasps of the object it sees (the untrained latent prior) and ES then moves the Gaussian. No mug
 was ever shown to it and no feature is written by hand.
 
-Architecture (numpy inference, float32; ``layers`` are shared with the training code):
+Architecture (numpy; weights stored and trained in float32, inference in float64 (see
+``GraspNetwork._inference_weights``); ``layers`` are shared with the training code):
 
 ====================  ==========================================================================
 input                 normalised depth image (``DepthCamera.normalise``), 128 × 128
@@ -191,6 +192,14 @@ class GraspNetwork:
             raise InvalidInputError(f"grasp network weights {name!r} contain NaN or inf")
         return cls(weights, hashlib.sha256(data).hexdigest())
 
+    @functools.cached_property
+    def _inference_weights(self) -> dict[str, np.ndarray]:
+        """The weights in float64, for inference: BLAS kernels (numpy's OpenBLAS picks them by
+        CPU and OPENBLAS_CORETYPE) differ in the last bits of their sums, ~1e-7 in float32
+        but ~1e-16 in float64, below the 1 µm / 1 µrad to which ``policy.command`` rounds a
+        grasp, so the grasp (and the rollout) is the same whichever kernel ran."""
+        return {k: v.astype(np.float64) for k, v in self.weights.items()}
+
     def encode(self, image: np.ndarray, camera) -> np.ndarray:
         """Normalised depth image (128 × 128, or a batch N × 128 × 128) → encoding (N, 128)."""
         image = np.asarray(image)
@@ -199,15 +208,16 @@ class GraspNetwork:
         n = camera.resolution
         if image.shape[1:] != (n, n):
             raise InvalidInputError(f"image must have shape ({n}, {n}), got {image.shape[1:]}")
-        return layers.encode(self.weights, height_map(image, camera))["encoding"]
+        hmap = height_map(image, camera).astype(np.float64)
+        return layers.encode(self._inference_weights, hmap)["encoding"]
 
     def decode(self, encoding: np.ndarray, z: np.ndarray) -> np.ndarray:
         """Raw outputs (K, 6) for one encoding (128,) and K latents z (K, 10)."""
-        z = np.atleast_2d(np.asarray(z, dtype=np.float32))
+        z = np.atleast_2d(np.asarray(z, dtype=np.float64))
         if z.shape[1] != LATENT_DIM:
             raise InvalidInputError(f"z must have {LATENT_DIM} entries, got {z.shape[1]}")
-        enc = np.broadcast_to(np.asarray(encoding, dtype=np.float32), (len(z), encoding.shape[-1]))
-        w = self.weights
+        enc = np.broadcast_to(np.asarray(encoding, dtype=np.float64), (len(z), encoding.shape[-1]))
+        w = self._inference_weights
         params = [(w[f"dec{i}_w"], w[f"dec{i}_b"]) for i in (1, 2, 3)]
         return layers.mlp(params, np.concatenate([enc, z], axis=1))[-1]
 

@@ -28,6 +28,7 @@ __all__ = ["LATENT_DIM", "Observation", "command", "observe"]
 
 #: the commanded grasp is kept inside the camera's view and above the table
 _REACH = 0.12
+_DIGITS = 6
 
 
 @dataclass(frozen=True)
@@ -60,4 +61,9 @@ def command(
     x, y, height, yaw = grasp_from_output(network.decode(observation.encoding, z[None])[0], camera)
     x = float(np.clip(x, camera.center_x - _REACH, camera.center_x + _REACH))
     y = float(np.clip(y, camera.center_y - _REACH, camera.center_y + _REACH))
-    return Grasp(x, y, max(height, 0.0), yaw)
+    # to 1 µm and 1 µrad: BLAS kernels differ in the last bits of the network's output (numpy's
+    # OpenBLAS picks them by CPU and OPENBLAS_CORETYPE), and contact physics can amplify even
+    # those; rounded, the grasp and so the outcome are the same whichever kernel ran
+    return Grasp(
+        round(x, _DIGITS), round(y, _DIGITS), round(max(height, 0.0), _DIGITS), round(yaw, _DIGITS)
+    )

@@ -4,7 +4,7 @@ Environments (JSON specs)::
 
     {"object": {"kind": "cylinder", "inner_radius": r_i, "outer_radius": r_o, "height": h},
      "pose": {"x": x, "y": y, "yaw": yaw}}
-    {"object": {"kind": "mug", "set": "procedural-v2", "index": i}, "pose": {...}}
+    {"object": {"kind": "mug", "set": "procedural-v3", "index": i}, "pose": {...}}
     {"object": {"kind": "mesh", "file": "relative/path.obj", "sha256": "..."}, "pose": {...}}
 
 with the pose from ``envs.POSE_RANGES`` (the paper's, upright objects).
