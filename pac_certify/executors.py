@@ -200,9 +200,17 @@ class ProcessExecutor(Executor):
     def map(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[tuple[int, Any]]:
         if not items:
             return
-        pool = self._ensure()
-        pending = {pool.submit(fn, item): i for i, item in enumerate(items)}
+        pending: dict[Any, int] = {}
         try:
+            # starting the pool (resource tracker, forkserver, manager thread, workers) happens
+            # inside `submit`; an interrupt in the middle of it leaves a pool that cannot be
+            # shut down (its manager thread not started: RuntimeError) or a worker forked but
+            # not recorded (never joined: it starts after this process is gone and fails with
+            # a traceback). SIGINT and SIGTERM are held until the units are submitted.
+            with _signals_deferred():
+                pool = self._ensure()
+                for i, item in enumerate(items):
+                    pending[pool.submit(fn, item)] = i
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for future in done:
@@ -217,10 +225,12 @@ class ProcessExecutor(Executor):
             end.close()
 
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
-        self._cut_lifeline()
+        pool, self._pool = self._pool, None
+        try:
+            if pool is not None:
+                pool.shutdown(wait=True, cancel_futures=True)
+        finally:  # even if the shutdown is interrupted: the workers then end on their own
+            self._cut_lifeline()
 
     def abort(self) -> None:
         """Workers exit at once (their lifeline is cut); running units are not waited for."""
@@ -228,19 +238,44 @@ class ProcessExecutor(Executor):
         self.close()
 
 
+_DEFERRED_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
 @contextlib.contextmanager
 def _signals_deferred() -> Iterator[None]:
-    """Hold SIGINT and SIGTERM back (POSIX, main thread) until the block is done."""
-    held = {signal.SIGINT, signal.SIGTERM}
-    can = (
-        hasattr(signal, "pthread_sigmask") and threading.current_thread() is threading.main_thread()
-    )
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held) if can else None
+    """Hold SIGINT and SIGTERM back until the block is done, then deliver them.
+
+    Their handlers are swapped for one that only notes the signal; when the block ends (however
+    it ends) the previous handlers come back and every noted signal is raised again, so it
+    reaches them (a ``KeyboardInterrupt``, the CLI's ``Terminated``): deferred, never dropped.
+    A signal this process ignores (``SIG_IGN``, e.g. inherited by a background job) stays
+    ignored. Python handlers, not a thread signal mask: with the main thread's mask blocking
+    them the kernel hands a process-directed signal to another thread (numpy's BLAS threads,
+    the pool's manager thread), whose C handler marks it for the main thread, which then
+    raises it inside the block all the same. Signals are handled in the main thread only;
+    elsewhere the block runs as is.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    noted: list[int] = []
+
+    def note(signum: int, frame: object) -> None:
+        noted.append(signum)
+
+    previous: dict[int, Any] = {}
     try:
+        for sig in _DEFERRED_SIGNALS:
+            handler = signal.getsignal(sig)
+            if handler is signal.SIG_IGN or handler is None:  # ignored, or not set by Python
+                continue
+            previous[sig] = signal.signal(sig, note)
         yield
     finally:
-        if previous is not None:
-            signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        for sig in dict.fromkeys(noted):  # in arrival order, each once
+            signal.raise_signal(sig)
 
 
 class DaskExecutor(Executor):
