@@ -6,12 +6,16 @@ are printed as one line on stderr and exit with status 2, never with a traceback
 
 from __future__ import annotations
 
+import _thread
 import argparse
+import contextlib
 import importlib
 import os
 import signal
 import sys
-from collections.abc import Sequence
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
 
 from .. import __version__
 from ..errors import InvalidInputError
@@ -71,22 +75,93 @@ def _on_sigterm(signum: int, frame: object) -> None:
     raise Terminated
 
 
+def _redeliver(signum: int, thread_id: int) -> None:
+    if hasattr(signal, "pthread_kill"):
+        signal.pthread_kill(thread_id, signum)  # wakes the main thread from a blocking call
+    else:  # pragma: no cover - Windows
+        _thread.interrupt_main(signum)
+
+
+@contextlib.contextmanager
+def _interrupts_never_ignored() -> Iterator[None]:
+    """A Ctrl-C or SIGTERM that Python would drop is delivered again (main thread only).
+
+    Python raises ``KeyboardInterrupt`` (and ``Terminated``) wherever the main thread is when
+    it handles the signal; if that is a weakref callback or a ``__del__`` (importlib runs one
+    after every import: ``_get_module_lock.<locals>.cb``) the exception is "ignored" by
+    ``sys.unraisablehook`` and the run goes on as if no signal had come (CPython issues
+    86190, 95959). This hook sends the signal again instead, from a new thread (a signal
+    raised from the hook itself would be raised, and dropped, inside the hook), so it is
+    handled once the callback has returned.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous: Callable[[Any], object] = sys.unraisablehook
+    main_thread = threading.get_ident()
+
+    def hook(unraisable: Any) -> None:
+        kind = unraisable.exc_type
+        if kind is not None and issubclass(kind, KeyboardInterrupt):
+            signum = signal.SIGTERM if issubclass(kind, Terminated) else signal.SIGINT
+            _thread.start_new_thread(_redeliver, (signum, main_thread))
+            return
+        previous(unraisable)
+
+    sys.unraisablehook = hook
+    try:
+        yield
+    finally:
+        sys.unraisablehook = previous
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if getattr(args, "handler", None) is None:
-        parser.print_help(sys.stderr)
-        return EXIT_USAGE
+    """Run the command line; returns the exit status.
+
+    SIGTERM (its handler is installed first) and Ctrl-C end it with 143 and 130 and one line on
+    stderr at any moment, the parsing of the command line (which imports every sub-command)
+    included, and are never lost (``_interrupts_never_ignored``). A SIGINT that this process
+    inherited as ignored (a background job of a shell script) stays ignored, as Python leaves
+    it: send SIGTERM.
+    """
     try:
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
     except ValueError:  # not the main thread: leave signals alone
         previous = None
     try:
-        return _run(args)
+        with _interrupts_never_ignored():
+            return _parse_and_run(argv)
+    except KeyboardInterrupt as exc:
+        return _interrupted(exc)
+    except Exception as exc:
+        # Python 3.11 wraps what `__set_name__` raises in a RuntimeError: Ctrl-C while a class
+        # (a dataclass field) is being defined, on import
+        cause = exc.__cause__
+        while cause is not None and not isinstance(cause, KeyboardInterrupt):
+            cause = cause.__cause__
+        if cause is None:
+            raise
+        return _interrupted(cause)
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _interrupted(exc: BaseException) -> int:
+    if isinstance(exc, Terminated):
+        print("pac-certify: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
+    print("pac-certify: interrupted", file=sys.stderr)
+    return 130
+
+
+def _parse_and_run(argv: Sequence[str] | None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "handler", None) is None:
+        parser.print_help(sys.stderr)
+        return EXIT_USAGE
+    return _run(args)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -106,9 +181,3 @@ def _run(args: argparse.Namespace) -> int:
         where = f": {exc.filename}" if getattr(exc, "filename", None) else ""
         print(f"pac-certify: error: {exc.strerror or _one_line(exc)}{where}", file=sys.stderr)
         return EXIT_USAGE
-    except Terminated:
-        print("pac-certify: terminated", file=sys.stderr)
-        return 128 + signal.SIGTERM
-    except KeyboardInterrupt:
-        print("pac-certify: interrupted", file=sys.stderr)
-        return 130
