@@ -8,6 +8,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -125,24 +126,34 @@ def _alive_in_group(pgid: int) -> list[int]:
     return alive
 
 
-@pytest.mark.parametrize("sig", ["SIGKILL", "SIGINT", "SIGTERM"])
-def test_an_interrupted_process_backend_run_leaves_no_process_behind(tmp_path, sig):
+# the run's own SIGINT disposition, whatever this process inherited: started as a background
+# job of a non-interactive shell (`pytest ... &` in a CI script) SIGINT is ignored (SIG_IGN),
+# the child inherits that, Python then installs no KeyboardInterrupt handler and the run ignores
+# the test's SIGINT (exit 0, or a 60 s timeout) - as a command is expected to
+_DEFAULT_SIGINT = (
+    "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); "
+    "os.execv(sys.argv[1], sys.argv[1:])"
+)
+
+
+def _start_run(out: Path) -> subprocess.Popen:
+    """A process-backend toy run far longer than any test (100,000 ES iterations per unit: it
+    ends only if interrupted), in a session of its own (its pid is its process group)."""
     command = [
-        sys.executable, "-m", "pac_certify", "run", "--task", "toy", "--preset", "smoke",
-        "--set", "prior.m=8", "--set", "es.iterations=400", "--backend", "process",
-        "--workers", "2", "--out", str(tmp_path / "run"), "--quiet",
+        sys.executable, "-c", _DEFAULT_SIGINT, sys.executable, "-m", "pac_certify", "run",
+        "--task", "toy", "--preset", "smoke", "--set", "prior.m=8",
+        "--set", "es.iterations=100000", "--backend", "process", "--workers", "2",
+        "--out", str(out), "--quiet",
     ]  # fmt: skip
-    proc = subprocess.Popen(
+    return subprocess.Popen(
         command, env=_env(), cwd=REPO, start_new_session=True, stderr=subprocess.PIPE
     )
+
+
+def _check_interrupted(proc: subprocess.Popen, sig: str, out: Path) -> None:
+    """After ``sig``: the run ended at once, with nothing left alive; SIGINT and SIGTERM with
+    their status, one line on stderr and no folder (no unit had finished: it was abandoned)."""
     try:
-        deadline = time.monotonic() + 180
-        # main, forkserver, resource tracker and two pool workers, all in the run's group
-        while len(_alive_in_group(proc.pid)) < 5:
-            assert proc.poll() is None, "the run ended before its workers started"
-            assert time.monotonic() < deadline, "workers never started"
-            time.sleep(0.1)
-        os.kill(proc.pid, getattr(signal, sig))
         proc.wait(timeout=60)
         killed = time.monotonic()
         while _alive_in_group(proc.pid) and time.monotonic() - killed < 15:
@@ -151,8 +162,127 @@ def test_an_interrupted_process_backend_run_leaves_no_process_behind(tmp_path, s
         stderr = proc.stderr.read().decode()
         if sig != "SIGKILL":
             expected = {"SIGINT": 130, "SIGTERM": 143}[sig]
-            assert proc.returncode == expected
-            assert "Traceback" not in stderr, stderr
+            assert proc.returncode == expected, stderr
+            assert stderr.strip() in ("pac-certify: interrupted", "pac-certify: terminated"), stderr
+            assert not out.exists()  # the lock released with the rest: a new run may start
     finally:
         if _alive_in_group(proc.pid):  # never leave them to the next test
             os.killpg(proc.pid, signal.SIGKILL)
+
+
+@pytest.mark.parametrize("sig", ["SIGKILL", "SIGINT", "SIGTERM"])
+def test_an_interrupted_process_backend_run_leaves_no_process_behind(tmp_path, sig):
+    out = tmp_path / "run"
+    proc = _start_run(out)
+    try:
+        deadline = time.monotonic() + 180
+        # main, forkserver, resource tracker and two pool workers, all in the run's group
+        while len(_alive_in_group(proc.pid)) < 5:
+            assert proc.poll() is None, "the run ended before its workers started"
+            assert time.monotonic() < deadline, "workers never started"
+            time.sleep(0.1)
+        os.kill(proc.pid, getattr(signal, sig))
+    finally:
+        _check_interrupted(proc, sig, out)
+
+
+@pytest.mark.parametrize(
+    ("sig", "processes"), [("SIGINT", 3), ("SIGINT", 4), ("SIGTERM", 3), ("SIGTERM", 4)]
+)
+def test_a_process_backend_run_interrupted_while_its_pool_starts_ends_cleanly(
+    tmp_path, sig, processes
+):
+    # the moment the forkserver appears (3 processes) its first worker is being forked, and the
+    # moment that worker appears (4) the second one: an interrupt there used to leave the pool
+    # half-built (its manager thread not started: RuntimeError, exit 1) or a worker not
+    # recorded, never joined, which started after the run had gone (a traceback)
+    out = tmp_path / "run"
+    proc = _start_run(out)
+    try:
+        deadline = time.monotonic() + 180
+        while len(_alive_in_group(proc.pid)) < processes:
+            assert proc.poll() is None, "the run ended before its pool started"
+            assert time.monotonic() < deadline, "the pool never started"
+            time.sleep(0.002)
+        os.kill(proc.pid, getattr(signal, sig))
+    finally:
+        _check_interrupted(proc, sig, out)
+
+
+def test_signals_held_by_the_pool_start_are_delivered_after_it_never_inside():
+    from pac_certify.executors import _signals_deferred
+
+    # sent by another thread: with the main thread's signal mask blocking SIGINT (the former
+    # way) the kernel handed it to a thread that did not block it and the main thread raised
+    # it inside the block all the same
+    done: list[str] = []
+
+    def block() -> None:
+        with _signals_deferred():
+            sender = threading.Thread(target=os.kill, args=(os.getpid(), signal.SIGINT))
+            sender.start()
+            sender.join()
+            time.sleep(0.05)  # where a KeyboardInterrupt would be raised
+            done.append("block")
+
+    with pytest.raises(KeyboardInterrupt):
+        block()
+    assert done == ["block"]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    # a signal this process ignores stays ignored
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with _signals_deferred():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+        time.sleep(0.05)
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+class _RaisesWhenCollected:
+    def __init__(self, exc: type[BaseException]) -> None:
+        self.exc = exc
+
+    def __del__(self) -> None:
+        raise self.exc
+
+
+def _drop_and_wait(exc: type[BaseException]) -> None:
+    _RaisesWhenCollected(exc)  # collected at once: its __del__ raises
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        time.sleep(0.01)
+
+
+@pytest.mark.parametrize("kind", ["KeyboardInterrupt", "Terminated"])
+def test_an_interrupt_python_would_drop_in_a_finalizer_is_delivered_again(kind):
+    from pac_certify.cli import Terminated, _interrupts_never_ignored, _on_sigterm
+
+    # Python "ignores" an exception raised in a __del__ or a weakref callback (importlib runs
+    # one after every import): a Ctrl-C handled there was lost and the run went on
+    exc = {"KeyboardInterrupt": KeyboardInterrupt, "Terminated": Terminated}[kind]
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        with pytest.raises(exc) as raised, _interrupts_never_ignored():
+            _drop_and_wait(exc)
+        assert isinstance(raised.value, Terminated) == (kind == "Terminated")
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def test_an_interrupt_wrapped_by_a_class_definition_is_an_interrupt(monkeypatch, capsys):
+    import pac_certify.cli as cli
+
+    class Field:
+        def __set_name__(self, owner: type, name: str) -> None:
+            raise KeyboardInterrupt  # Python 3.11 wraps it in a RuntimeError
+
+    def define_a_class(argv: object) -> int:
+        type("Defined", (), {"field": Field()})
+        return 0
+
+    monkeypatch.setattr(cli, "_parse_and_run", define_a_class)
+    assert cli.main([]) == 130
+    assert capsys.readouterr().err == "pac-certify: interrupted\n"
