@@ -170,20 +170,24 @@ def _check_interrupted(proc: subprocess.Popen, sig: str, out: Path) -> None:
             os.killpg(proc.pid, signal.SIGKILL)
 
 
-@pytest.mark.parametrize("sig", ["SIGKILL", "SIGINT", "SIGTERM"])
-def test_an_interrupted_process_backend_run_leaves_no_process_behind(tmp_path, sig):
-    out = tmp_path / "run"
+def _interrupt_when(out, sig: str, *, processes: int, poll: float) -> None:
+    """Start the run, send ``sig`` once ``processes`` of its processes are alive, check the end."""
     proc = _start_run(out)
     try:
         deadline = time.monotonic() + 180
-        # main, forkserver, resource tracker and two pool workers, all in the run's group
-        while len(_alive_in_group(proc.pid)) < 5:
-            assert proc.poll() is None, "the run ended before its workers started"
-            assert time.monotonic() < deadline, "workers never started"
-            time.sleep(0.1)
+        while len(_alive_in_group(proc.pid)) < processes:
+            assert proc.poll() is None, f"the run ended before {processes} processes were up"
+            assert time.monotonic() < deadline, f"{processes} processes never came up"
+            time.sleep(poll)
         os.kill(proc.pid, getattr(signal, sig))
     finally:
         _check_interrupted(proc, sig, out)
+
+
+@pytest.mark.parametrize("sig", ["SIGKILL", "SIGINT", "SIGTERM"])
+def test_an_interrupted_process_backend_run_leaves_no_process_behind(tmp_path, sig):
+    # main, forkserver, resource tracker and two pool workers, all in the run's group
+    _interrupt_when(tmp_path / "run", sig, processes=5, poll=0.1)
 
 
 @pytest.mark.parametrize(
@@ -196,17 +200,7 @@ def test_a_process_backend_run_interrupted_while_its_pool_starts_ends_cleanly(
     # moment that worker appears (4) the second one: an interrupt there used to leave the pool
     # half-built (its manager thread not started: RuntimeError, exit 1) or a worker not
     # recorded, never joined, which started after the run had gone (a traceback)
-    out = tmp_path / "run"
-    proc = _start_run(out)
-    try:
-        deadline = time.monotonic() + 180
-        while len(_alive_in_group(proc.pid)) < processes:
-            assert proc.poll() is None, "the run ended before its pool started"
-            assert time.monotonic() < deadline, "the pool never started"
-            time.sleep(0.002)
-        os.kill(proc.pid, getattr(signal, sig))
-    finally:
-        _check_interrupted(proc, sig, out)
+    _interrupt_when(tmp_path / "run", sig, processes=processes, poll=0.002)
 
 
 def test_signals_held_by_the_pool_start_are_delivered_after_it_never_inside():
