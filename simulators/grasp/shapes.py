@@ -68,10 +68,6 @@ class ObjectGeometry:
         return trimesh.Trimesh(self.vertices, self.faces, process=False)
 
 
-def _digits(value: float) -> float:
-    return float(f"{float(value):.9g}")
-
-
 def make_geometry(
     name: str,
     vertices,
@@ -97,11 +93,9 @@ def make_geometry(
         raise InvalidInputError(f"mesh must enclose a positive volume, got {volume!r} m³")
     if max_mass is not None:
         density = min(density, max_mass / volume)
-    # to 9 significant digits (as the collision parts' OBJ files): numpy's BLAS kernels, chosen
-    # by CPU and OPENBLAS_CORETYPE, differ in the last bits, which contact physics can amplify
-    mass = _digits(density * volume)
-    com = tuple(_digits(c) for c in mesh.center_mass)
-    inertia = tuple(_digits(v) for v in np.diag(mesh.moment_inertia * density))
+    mass = density * volume
+    com = tuple(float(c) for c in mesh.center_mass)
+    inertia = tuple(float(v) for v in np.diag(mesh.moment_inertia * density))
     return ObjectGeometry(
         name=name,
         vertices=vertices,
