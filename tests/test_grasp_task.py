@@ -81,6 +81,16 @@ def test_the_approach_starts_at_rest_3_cm_above_the_slow_descent():
         scene.close()
 
 
+def test_a_pre_grasp_pose_that_touches_what_the_camera_missed_starts_higher(scene):
+    """Told the object is flat (observed top 0), the pre-grasp pose would put a finger inside the
+    tube's wall: the hand starts at start_height instead and lands on the rim it did not see."""
+    scene.place_object("typical", TYPICAL, 0.5, 0.0, 0.3)
+    outcome = scene.execute(Grasp(0.565, 0.0, 0.0, 0.0), observed_top=0.0)  # a finger at r = 2.5 cm
+    assert outcome.guarded_stop
+    assert outcome.grasp_height == pytest.approx(TYPICAL.top_height, abs=0.01)
+    assert not outcome.success
+
+
 def test_a_grasp_beside_or_above_the_object_fails(scene):
     assert not _pinch(scene, dx=0.1).success  # 10 cm off: closes on nothing
     outcome = _pinch(scene, depth=-0.01)  # fingertips 1 cm above the rim

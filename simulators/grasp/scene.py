@@ -11,8 +11,8 @@ The episode (``GraspScene.execute``), every motion simulated at ``EpisodeSetting
 
 1. the camera image is taken of the initial scene (the gripper is invisible to the camera);
 2. the open gripper starts at rest above the grasp point, ``start_above_descent`` (3 cm) above
-   where the slow descent begins (never above ``start_height``), in free space (checked: it must
-   touch nothing);
+   where the slow descent begins (never above ``start_height``), in free space (checked: if it
+   touches anything, e.g. something the camera did not see, it starts at ``start_height``);
 3. **approach** straight down at ``approach_speed`` to ``approach_margin`` above the top of the
    object *as the camera saw it*, then **descend** at ``descend_speed`` to the grasp height; both
    are guarded moves: they stop where the gripper presses down on the object or the table with
@@ -437,12 +437,15 @@ class GraspScene:
         x, y, yaw = float(grasp.x), float(grasp.y), float(grasp.yaw)
         goal = float(np.clip(grasp.height, 0.0, s.start_height))
         slow_from = float(np.clip(observed_top + s.approach_margin, goal, s.start_height))
-        start = s.start_height
+        starts = [s.start_height]
         if s.start_above_descent is not None:
-            start = min(start, slow_from + s.start_above_descent)
-        robot.start(x, y, start, yaw)
-        pb.performCollisionDetection(**c)
-        if self._touching(self._object) or self._touching(self.table):
+            starts.insert(0, min(s.start_height, slow_from + s.start_above_descent))
+        for start in starts:  # the pre-grasp pose; if the camera missed something it touches
+            robot.start(x, y, start, yaw)
+            pb.performCollisionDetection(**c)
+            if not (self._touching(self._object) or self._touching(self.table)):
+                break
+        else:
             raise RuntimeError(
                 f"the gripper's start pose {start:.3f} m above the table touches the scene"
             )
