@@ -203,7 +203,16 @@ def test_a_process_backend_run_interrupted_while_its_pool_starts_ends_cleanly(
     _interrupt_when(tmp_path / "run", sig, processes=processes, poll=0.002)
 
 
-def test_signals_held_by_the_pool_start_are_delivered_after_it_never_inside():
+@pytest.fixture
+def default_sigint():
+    """Ctrl-C raises KeyboardInterrupt here, whatever this process inherited: a test runner
+    started as a background job of a shell script has SIGINT ignored, and Python keeps that."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+def test_signals_held_by_the_pool_start_are_delivered_after_it_never_inside(default_sigint):
     from pac_certify.executors import _signals_deferred
 
     # sent by another thread: with the main thread's signal mask blocking SIGINT (the former
@@ -251,7 +260,7 @@ def _drop_and_wait(exc: type[BaseException]) -> None:
 
 
 @pytest.mark.parametrize("kind", ["KeyboardInterrupt", "Terminated"])
-def test_an_interrupt_python_would_drop_in_a_finalizer_is_delivered_again(kind):
+def test_an_interrupt_python_would_drop_in_a_finalizer_is_delivered_again(kind, default_sigint):
     from pac_certify.cli import Terminated, _interrupts_never_ignored, _on_sigterm
 
     # Python "ignores" an exception raised in a __del__ or a weakref callback (importlib runs

@@ -1,7 +1,9 @@
 """The pipeline's numbers do not move when its code does: two toy smoke runs (point and Gaussian
 prior policies) against the reference stored in ``tests/data`` (``pipeline_reference.py`` says
-how it was made). Costs and prior parameters bit for bit; certificate numbers to 1e-9 (they go
-through a solver, whose last digits may change between releases)."""
+how it was made). Costs bit for bit; prior parameters to 1e-12 (ES's updates go through numpy's
+SIMD loops, whose last bits differ between CPUs: AVX2 and AVX-512 machines give costs alike but
+means 1 ulp apart); certificate numbers to 1e-9 (they go through a solver, whose last digits
+may change between releases)."""
 
 from __future__ import annotations
 
@@ -34,7 +36,10 @@ def test_smoke_run_matches_the_stored_reference(kind, reference, tmp_path):
     for name, value in expected.items():
         assert got[name].dtype == value.dtype, name
         assert got[name].shape == value.shape, name
-        assert got[name].tobytes() == value.tobytes(), f"{kind}: {name} differs"
+        if name.endswith("costs") or got[name].dtype.kind != "f":
+            assert got[name].tobytes() == value.tobytes(), f"{kind}: {name} differs"
+        else:  # ES parameters: their last bits follow numpy's SIMD loops (AVX2 or AVX-512)
+            np.testing.assert_allclose(got[name], value, rtol=1e-12, atol=1e-15, err_msg=name)
     now = numbers(result)
     missing = sorted(set(stored_numbers[kind]) - set(now))
     assert not missing, f"{kind}: certificate numbers gone: {missing[:10]}"

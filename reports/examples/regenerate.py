@@ -55,7 +55,12 @@ def mismatches(shipped: dict, fresh: dict) -> list[str]:
     def compared(d: dict) -> dict:
         return {k: v for k, v in d.items() if k not in NOT_COMPARED}
 
-    found = differences(compared(shipped), compared(fresh), "certificate", TOLERANCE)
+    # two-sided: the fresh certificate is another computation of the same numbers, not an audit
+    # of the shipped one (``verify`` does that, one-sided), and its last bits may fall on either
+    # side (numpy's SIMD loops differ between CPUs; solvers between releases)
+    found = differences(
+        compared(shipped), compared(fresh), "certificate", TOLERANCE, one_sided=False
+    )
     return [f"{where}: {text}" for where, text, _ in found if where]
 
 
