@@ -15,9 +15,11 @@
 3. The weights are written as an ``.npz`` with deterministic bytes (``pac_certify.store.npz_bytes``)
    and their SHA-256 printed; ``--check`` compares with the shipped file.
 
-Deterministic: one seed, a fixed order of every operation, numpy float32 on one BLAS thread (the
-script re-executes itself with ``OPENBLAS_NUM_THREADS=1`` etc. if they are not set), no
-framework. The same numpy and PyBullet on the same kind of CPU give the same bytes.
+Deterministic: one seed, a fixed order of every operation, numpy float32 on one BLAS thread and,
+on an x86-64 CPU with AVX2, the kernels the shipped file was made with (``_PINNED_KERNELS``:
+OpenBLAS's Haswell kernels, numpy's AVX2 loops; the script re-executes itself with these
+variables if they are not set), no framework. The same numpy and PyBullet give the same bytes on
+any such CPU (checked on AVX2 and AVX-512 machines; other CPUs may give other bytes).
 """
 
 from __future__ import annotations
@@ -30,6 +32,13 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 _THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+#: the kernels the shipped weights were made with, on any x86-64 CPU with AVX2: float32 sums
+#: depend on the kernel's blocking, and 60 epochs of training turn last bits into other weights
+#: (OpenBLAS's AVX-512 kernels, auto-detected on such a CPU, give another file)
+_PINNED_KERNELS = {
+    "OPENBLAS_CORETYPE": "Haswell",
+    "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR",
+}
 
 import numpy as np  # noqa: E402  (after the thread variables are known)
 
@@ -226,6 +235,15 @@ def train(cfg: TrainingConfig = TrainingConfig(), log=print) -> bytes:
     return data
 
 
+def _has_avx2() -> bool:
+    """An x86-64 CPU with AVX2 (the pinned kernels' instruction set), as Linux reports it."""
+    try:
+        with open("/proc/cpuinfo", encoding="ascii", errors="replace") as fh:
+            return any(line.startswith("flags") and " avx2" in line for line in fh)
+    except OSError:
+        return False
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=str(WEIGHTS_FILE), help="weights file to write")
@@ -251,7 +269,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    if any(os.environ.get(v) != "1" for v in _THREAD_VARS):  # one BLAS thread, from the start
-        env = {**os.environ, **dict.fromkeys(_THREAD_VARS, "1")}
+    wanted = dict.fromkeys(_THREAD_VARS, "1")  # one BLAS thread, from the start
+    if _has_avx2():
+        wanted.update(_PINNED_KERNELS)
+    if any(os.environ.get(k) != v for k, v in wanted.items()):
+        env = {**os.environ, **wanted}
         os.execve(sys.executable, [sys.executable, "-m", __spec__.name, *sys.argv[1:]], env)
     raise SystemExit(main())
