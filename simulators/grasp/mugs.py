@@ -294,7 +294,8 @@ def _wall_parts(p: MugParams) -> list[np.ndarray]:
     edges = _band_edges(p)
     for z0, z1 in itertools.pairwise(edges):
         z = np.linspace(z0, z1, 6 if p.curved else 2)
-        r_out, r_in = p.outer_radius(z), p.outer_radius(z) - p.wall
+        r_out = p.outer_radius(z)
+        r_in = r_out - p.wall
         for k in range(MUG_SECTORS):
             a0, a1 = 2.0 * math.pi * k / MUG_SECTORS, 2.0 * math.pi * (k + 1) / MUG_SECTORS
             am = 0.5 * (a0 + a1)
