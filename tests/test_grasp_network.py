@@ -19,7 +19,7 @@ from simulators.grasp import GraspTask
 from simulators.grasp.mugs import mug_params
 from simulators.grasp.network import LATENT_DIM, WEIGHTS_FILE
 from simulators.grasp.planner import planner_grasp
-from simulators.grasp.policy import command, observe
+from simulators.grasp.policy import observe, propose
 
 
 @pytest.fixture(scope="module")
@@ -66,11 +66,13 @@ def es_prior(task):
 
 
 def test_es_on_cylinders_improves_on_the_untrained_latent_prior(task, es_prior):
-    held_out = [task.sample_generated(np.random.default_rng([21, i])) for i in range(60)]
+    # 100 cylinders never used by ES, two draws of z each
+    held_out = [task.sample_generated(np.random.default_rng([21, i])) for i in range(100)] * 2
     untrained = _gaussian_cost(task, np.zeros(LATENT_DIM), np.ones(LATENT_DIM), held_out, 1)
     trained = _gaussian_cost(task, *es_prior, held_out, 1)
-    print(f"\ncylinders: N(0, I) fails {untrained:.2f}, the ES prior fails {trained:.2f}")
-    assert trained < untrained - 0.1
+    print(f"\ncylinders: N(0, I) fails {untrained:.3f}, the ES prior fails {trained:.3f}")
+    assert trained <= untrained / 2
+    assert untrained - trained >= 0.02
 
 
 def _grasp_errors(task, mean, std, envs, dims_of, seed):
@@ -83,7 +85,7 @@ def _grasp_errors(task, mean, std, envs, dims_of, seed):
         scene.place_object(json.dumps(o), task.geometry(o), p["x"], p["y"], p["yaw"])
         obs = observe(task.camera.normalise(scene.render_depth()), task.camera, task.network)
         z = mean + std * rng.standard_normal(LATENT_DIM)
-        net = command(obs, z, task.camera, task.network)
+        net = propose(obs, z, task.camera, task.network)  # the network's own, before clearance
         x, y, _, _ = planner_grasp(dims_of(o), z).world(p["x"], p["y"])
         errors.append(math.hypot(net.x - x, net.y - y))
     return np.array(errors)

@@ -18,7 +18,7 @@ same grasp).
   simulated arm). ``benchmarks/bench_grasp.py --fidelity`` measures how often the two agree.
 
 The two fingers are coupled by a gear constraint (the hand's single motor drives both through a
-rack), close at most at the URDF's 0.2 m/s with ``grip_force`` newtons each, and carry a
+rack), close at the URDF's 0.2 m/s and then press with ``grip_force`` newtons each, and carry a
 torsional ("soft finger") friction: Bullet multiplies the two bodies' spinning-friction
 coefficients, so with the object's set to 1 the torque a finger contact resists is
 ``FINGER_TORSION_RADIUS`` × its normal force (a rubber pad's contact patch of a few mm).
@@ -146,6 +146,21 @@ class _Gripper:
                 targetPosition=target,
                 force=force,
                 maxVelocity=FINGER_SPEED,
+                physicsClientId=self.client,
+            )
+
+    def squeeze(self, force: float) -> None:
+        """Close both fingers at the URDF's 0.2 m/s pressing with ``force`` N each once blocked
+        (velocity control saturated at ``force``: the Franka Hand's force-controlled grasp;
+        position control would push only in proportion to the remaining distance, measured
+        4-12 N at a 35 N limit)."""
+        for j in self.fingers:
+            pb.setJointMotorControl2(
+                self.body,
+                j,
+                pb.VELOCITY_CONTROL,
+                targetVelocity=-FINGER_SPEED,
+                force=force,
                 physicsClientId=self.client,
             )
 

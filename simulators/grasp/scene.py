@@ -77,6 +77,17 @@ TABLE_HALF_EXTENTS = (0.45, 0.45, 0.01)  # the visual table top; it collides as 
 SHAPE_CACHE_SIZE = 256
 
 
+def rotate_points(points: np.ndarray, rot: np.ndarray) -> np.ndarray:
+    """``points`` (..., 3) rotated by ``rot`` (3 × 3), by elementwise products and sums: BLAS's
+    kernels (chosen by the CPU) could round matrix products differently in the last bit."""
+    p = np.asarray(points, dtype=np.float64)
+    return np.stack([p[..., 0] * r[0] + p[..., 1] * r[1] + p[..., 2] * r[2] for r in rot], axis=-1)
+
+
+def _squared_norm(v) -> float:
+    return float(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+
+
 @dataclass(frozen=True)
 class EpisodeSettings:
     """Simulation settings and the timing of one grasp episode (SI units)."""
@@ -312,13 +323,13 @@ class GraspScene:
         c = self._kw
         com, orn = pb.getBasePositionAndOrientation(self._object, **c)
         rot = np.asarray(pb.getMatrixFromQuaternion(orn), dtype=np.float64).reshape(3, 3)
-        origin = np.asarray(com) - rot @ np.asarray(self._geometry.center_of_mass)
+        origin = np.asarray(com) - rotate_points(np.asarray(self._geometry.center_of_mass), rot)
         return origin, rot
 
     def object_bottom(self) -> float:
         """Lowest point of the object's collision geometry, m above the table."""
         origin, rot = self.object_pose()
-        return float((self._hull_points @ rot[2] + origin[2]).min())
+        return float((rotate_points(self._hull_points, rot)[..., 2] + origin[2]).min())
 
     # ------------------------------------------------------------------ sensing and acting
 
@@ -413,9 +424,7 @@ class GraspScene:
         c, s, g = self._kw, self.settings, self._geometry
         com, _ = pb.getBasePositionAndOrientation(self._object, **c)
         v, w = pb.getBaseVelocity(self._object, **c)
-        kinetic = 0.5 * g.mass * float(np.dot(v, v)) + 0.5 * max(g.inertia_diagonal) * float(
-            np.dot(w, w)
-        )
+        kinetic = 0.5 * g.mass * _squared_norm(v) + 0.5 * max(g.inertia_diagonal) * _squared_norm(w)
         ceiling = com[2] + kinetic / (g.mass * GRAVITY) + s.decide_margin
         return ceiling < s.success_height and self._gripper_bottom() > ceiling + self._reach
 
@@ -461,7 +470,7 @@ class GraspScene:
             pb.changeDynamics(
                 self._object, -1, activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING, **c
             )
-        robot.drive_fingers(0.0, s.grip_force)
+        robot.squeeze(s.grip_force)
         still = 0
         for _ in range(s.steps(s.close_time)):
             pb.stepSimulation(**c)
