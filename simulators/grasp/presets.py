@@ -4,14 +4,15 @@ All use Gaussian prior policies (``prior.policy = "gaussian"``), as the paper do
 policy i is the ES search distribution N(μ_i, diag σ_i²) over the network's latent z trained on
 cylinder dataset Ŝ_i, the posterior a mixture of them, certified with the sampled bound at
 δ + δ′ (``pac_certify.gaussian_prior``). ES starts at the latent prior's mean μ = 0 (the
-planner's pinch halfway into the hole, 2 cm deep) with σ = 0.5: draws from the whole latent
-prior N(0, I) fail on ~20-30 % of cylinders, because the planner's family holds pinches that
-cannot work (a pad at the wall, fingertips at the rim).
+planner's pinch halfway into the hole, 2 cm deep) with σ = 0.5. The planner's family holds
+pinches that cannot work (a pad at the wall, fingertips at the rim); the controller's clearance
+check (``clearance``) moves those that would land on a rim, and draws from the whole latent prior
+N(0, I) fail on ~4 % of cylinders (without the check: 20-30 %).
 
 The real environments of ``demo``, ``laptop`` and ``paper`` are drawn with seeds (``real.seed``
-101, 102, 103) that were never used while the network, the planner's family or these settings
-were chosen (that was done on cylinders and on other draws of mugs), so the certified sets are
-independent of every choice made before them.
+101, 104, 103) that were never used while the network, the planner's family, the controller or
+these settings were chosen (that was done on cylinders and on other draws of mugs), so the
+certified sets are independent of every choice made before them.
 
 Rollouts per run ≈ ES          m · (iterations · (2·pairs + 1) + 1) · l
                  + baseline ES the same again (its datasets are l real mugs)
@@ -67,7 +68,9 @@ DEMO = {
 LAPTOP = {
     "prior": {"m": 10, "l": 20, "seed": 0, **_GAUSSIAN},
     "es": {**_ES, "iterations": 12, "pairs": 4},
-    "real": {"n_envs": 500, "n_test": 300, "seed": 102},
+    # seed 102, the laptop's until 2026-12-25, is retired: its mugs' failures were studied while
+    # the clearance check and the force-controlled close were designed
+    "real": {"n_envs": 500, "n_test": 300, "seed": 104},
     "certify": {
         "delta": 0.009,
         "delta_prime": 0.001,
@@ -78,13 +81,14 @@ LAPTOP = {
     "baseline": {"enabled": True, "prior_fraction": 0.5},
 }
 
-# paper (m = l = 50, N = 500; for a Dask cluster): ES 50·(30·17+1)·50 = 1.28M, baseline 1.28M,
-# prior draws 50·1500 = 75k, posterior 20·750 = 15k, validation 2·2·1000 = 4k → ≈ 2.7M rollouts
-# (≈ 15 h on 2 cores, ≈ 20 min on 80)
+# paper (m = l = 50, N = 500; Dask): ES 50·(8·9+1)·50 = 182.5k, prior draws 50·1000 = 50k,
+# posterior 20·500 = 10k, validation 2·500, initial 1000 → ≈ 245k rollouts (≈ 1 h on 2 cores).
+# ES as long as demo's (on cylinders the latent prior N(0, I) already fails only ~4 %); no
+# data-splitting baseline (laptop has it): its ES on real mugs would double the cost
 PAPER = {
     "prior": {"m": 50, "l": 50, "seed": 0, **_GAUSSIAN},
-    "es": {**_ES, "iterations": 30, "pairs": 8},
-    "real": {"n_envs": 500, "n_test": 1000, "seed": 103},
+    "es": {**_ES, "iterations": 8, "pairs": 4},
+    "real": {"n_envs": 500, "n_test": 500, "seed": 103},
     "certify": {
         "delta": 0.009,
         "delta_prime": 0.001,
@@ -92,7 +96,7 @@ PAPER = {
         "posterior_draws": 20,
         "validation_draws": 2,
     },
-    "baseline": {"enabled": True, "prior_fraction": 0.5},
+    "baseline": {"enabled": False},
     "execution": {"backend": "dask"},
 }
 
