@@ -17,6 +17,7 @@ from simulators.grasp.clearance import (
     blocked_shifts,
     clear_grasp,
     gripper_footprint,
+    is_clear,
 )
 from simulators.grasp.policy import observe
 from simulators.grasp.scene import Grasp, GraspScene
@@ -93,7 +94,12 @@ def test_blocked_shifts_equal_a_brute_force_search():
         n = 60
         u, v = rng.uniform(-0.09, 0.09, n), rng.uniform(-0.04, 0.04, n)
         d = rng.uniform(-0.01, 0.08, n)
-        assert (blocked_shifts(u, v, d, fp) == _brute_force_blocked(u, v, d, fp)).all()
+        grid = blocked_shifts(u, v, d, fp)
+        assert (grid == _brute_force_blocked(u, v, d, fp)).all()
+        # the grasp itself: is_clear's test without the grid agrees with the grid's centre
+        origin = Grasp(0.0, 0.0, 0.05, 0.0)
+        points = np.column_stack([u, v, d + origin.height])
+        assert is_clear(origin, points) == (not grid[SEARCH_RADIUS, SEARCH_RADIUS])
 
 
 @pytest.mark.parametrize(
@@ -116,13 +122,7 @@ def test_a_grasp_the_check_clears_descends_without_touching(scene, index, tolera
         height = geometry.top_height - rng.uniform(0.005, 0.045)
         grasp = Grasp(0.5 + r * math.cos(phi), r * math.sin(phi), height, rng.uniform(-3, 3))
         result = clear_grasp(grasp, obstacles)
-        fp = gripper_footprint()
-        c, s = math.cos(result.yaw), math.sin(result.yaw)
-        dx, dy = obstacles[:, 0] - result.x, obstacles[:, 1] - result.y
-        blocked = blocked_shifts(
-            c * dx + s * dy, -s * dx + c * dy, obstacles[:, 2] - result.height, fp
-        )
-        if blocked[SEARCH_RADIUS, SEARCH_RADIUS]:
+        if not is_clear(result, obstacles):
             continue  # nothing clear was found: the grasp came back as it was
         cleared += 1
         bottom = result.height + LANDING_TOLERANCE
@@ -178,15 +178,12 @@ def test_the_policy_clears_its_grasps(scene):
     assert obs.obstacles.dtype == np.float32
     assert obs.obstacles.shape[1] == 3
     assert float(obs.obstacles[:, 2].max()) == pytest.approx(obs.top, abs=1e-6)
-    fp, r = gripper_footprint(), SEARCH_RADIUS
+    r = SEARCH_RADIUS
     moved = 0
     for z in np.random.default_rng(0).standard_normal((20, 10)):
         raw = propose(obs, z, camera, network)
         grasp = command(obs, z, camera, network)
-        c, s = math.cos(grasp.yaw), math.sin(grasp.yaw)
-        dx, dy = obs.obstacles[:, 0] - grasp.x, obs.obstacles[:, 1] - grasp.y
-        d = obs.obstacles[:, 2] - grasp.height
-        clear = not blocked_shifts(c * dx + s * dy, -s * dx + c * dy, d, fp)[r, r]
+        clear = is_clear(grasp, obs.obstacles)
         if grasp != raw:
             moved += 1
             assert clear

@@ -46,6 +46,7 @@ __all__ = [
     "blocked_shifts",
     "clear_grasp",
     "gripper_footprint",
+    "is_clear",
     "obstacle_points",
 ]
 
@@ -167,6 +168,34 @@ def blocked_shifts(
     return diff.cumsum(axis=0).cumsum(axis=1)[:size, :size] > 0
 
 
+def _blocked_in_place(
+    u: np.ndarray, v: np.ndarray, d: np.ndarray, footprint: GripperFootprint
+) -> bool:
+    """``blocked_shifts(...)[R, R]`` without the grid: does a seen point lie in a part's box
+    at the grasp itself (the common case on a rollout's hot path: most grasps are clear)?"""
+    keep = d > LANDING_TOLERANCE
+    u, v = u[keep], v[keep]
+    for box in footprint.boxes_at(d[keep]):  # NaN boxes compare False
+        inside = (box[:, 0] <= u) & (u <= box[:, 1]) & (box[:, 2] <= v) & (v <= box[:, 3])
+        if inside.any():
+            return True
+    return False
+
+
+def _grasp_frame(grasp: Grasp, obstacles: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The seen points as (u, v, height) in ``grasp``'s frame (u along the closing direction)."""
+    c, s = math.cos(grasp.yaw), math.sin(grasp.yaw)
+    dx = obstacles[:, 0].astype(np.float64) - grasp.x
+    dy = obstacles[:, 1].astype(np.float64) - grasp.y
+    return c * dx + s * dy, -s * dx + c * dy, obstacles[:, 2].astype(np.float64)
+
+
+def is_clear(grasp: Grasp, obstacles: np.ndarray) -> bool:
+    """Does the open gripper reach ``grasp`` without landing on any of ``obstacles``?"""
+    u, v, h = _grasp_frame(grasp, obstacles)
+    return not _blocked_in_place(u, v, h - grasp.height, gripper_footprint())
+
+
 @functools.lru_cache(maxsize=1)
 def _search_order() -> np.ndarray:
     """Grid shifts (i, j) nearest first (ties by i, then j): the order the search takes."""
@@ -185,11 +214,10 @@ def clear_grasp(grasp: Grasp, obstacles: np.ndarray) -> Grasp:
     if len(obstacles) == 0:
         return grasp
     footprint = gripper_footprint()
+    u, v, h = _grasp_frame(grasp, obstacles)
+    if not _blocked_in_place(u, v, h - grasp.height, footprint):
+        return grasp
     c, s = math.cos(grasp.yaw), math.sin(grasp.yaw)
-    dx = obstacles[:, 0].astype(np.float64) - grasp.x
-    dy = obstacles[:, 1].astype(np.float64) - grasp.y
-    h = obstacles[:, 2].astype(np.float64)
-    u, v = c * dx + s * dy, -s * dx + c * dy
     r = SEARCH_RADIUS
     order = _search_order()
     highest = float(h.max()) - MIN_DEPTH
@@ -198,8 +226,6 @@ def clear_grasp(grasp: Grasp, obstacles: np.ndarray) -> Grasp:
         if k > 0 and height > highest:
             break
         blocked = blocked_shifts(u, v, h - height, footprint)
-        if k == 0 and not blocked[r, r]:
-            return grasp
         free = np.flatnonzero(~blocked[order[:, 0] + r, order[:, 1] + r])
         if free.size:
             a, b = order[free[0]] * GRID
