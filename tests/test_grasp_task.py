@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 import sys
 
@@ -14,6 +15,7 @@ from conftest import REPO
 import simulators
 from pac_certify.errors import InvalidInputError
 from simulators.grasp import GraspTask, export_mugs, mugs, shapes
+from simulators.grasp import scene as scene_module
 from simulators.grasp.network import LATENT_DIM, WEIGHTS_FILE, GraspNetwork
 from simulators.grasp.planner import planner_grasp, planner_latent
 from simulators.grasp.policy import observe
@@ -301,6 +303,48 @@ def test_rollouts_are_deterministic_across_history_and_processes(task):
         assert here[json.dumps(env, sort_keys=True)] == values  # bit for bit (floats via JSON)
 
 
+def _rss_mb() -> float:
+    with open("/proc/self/statm") as fh:  # resident pages (Linux, as CI)
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+def test_a_full_scene_is_replaced_and_rollouts_do_not_change(monkeypatch):
+    """PyBullet frees an object's shapes only with its client: a scene holds at most
+    SHAPE_BUDGET objects' shapes and is then replaced, the outcomes unchanged."""
+    envs = [GraspTask().sample_real(np.random.default_rng([31, i])) for i in range(5)]
+    z = np.full(LATENT_DIM, 0.2)
+    roomy = GraspTask()
+    expected = [roomy.run_episode(z, env).outcome for env in envs]
+    roomy.close()
+    monkeypatch.setattr(scene_module, "SHAPE_BUDGET", 2)
+    task = GraspTask()
+    scenes = []
+    for env, outcome in zip(envs + envs[::-1], expected + expected[::-1], strict=True):
+        assert task.run_episode(z, env).outcome == outcome
+        assert task._scene.n_shapes <= 2
+        if not scenes or task._scene is not scenes[-1]:
+            scenes.append(task._scene)
+    assert len(scenes) >= 4  # ten objects placed, two per scene at most
+    task.close()
+
+
+def test_rebuilt_objects_do_not_grow_the_process_memory(monkeypatch):
+    """Each object placed in a new scene builds its shapes again: their memory must be freed
+    with the scene (a visual shape built from a vertex list leaked ~1 MB a mug, measured)."""
+    monkeypatch.setattr(scene_module, "SHAPE_BUDGET", 1)
+    task = GraspTask()
+    envs = [task.sample_real(np.random.default_rng([32, i])) for i in range(3)]
+    z = np.zeros(LATENT_DIM)
+    for env in envs:  # warm: the mugs' geometries and observations are cached
+        task.rollout(z, env)
+    before = _rss_mb()
+    for _ in range(30):  # 90 scenes, 90 objects' shapes built and dropped
+        for env in envs:
+            task.rollout(z, env)
+    assert _rss_mb() - before < 25.0
+    task.close()
+
+
 def test_evaluate_on_worker_processes_equals_serial(task):
     """Determinism across workers: the pipeline's process pool gives the serial costs."""
     from pac_certify.executors import make_executor
@@ -386,6 +430,10 @@ def test_presets_use_schema_keys_and_the_requested_sizes(task):
     assert (presets["paper"]["prior"]["m"], presets["paper"]["prior"]["l"]) == (50, 50)
     assert presets["paper"]["real"]["n_envs"] == 500
     assert presets["paper"]["execution"]["backend"] == "dask"
+    # seeds whose mugs were studied (102) or whose certificate was seen before the preset
+    # changed (103) are retired; the certified draws are independent of every choice made
+    seeds = [presets[name]["real"]["seed"] for name in ("demo", "laptop", "paper")]
+    assert len(set(seeds)) == 3 and not set(seeds) & {102, 103}, seeds
 
 
 def test_episode_settings_are_validated_by_construction():

@@ -10,9 +10,11 @@ check (``clearance``) moves those that would land on a rim, and draws from the w
 N(0, I) fail on ~4 % of cylinders (without the check: 20-30 %).
 
 The real environments of ``demo``, ``laptop`` and ``paper`` are drawn with seeds (``real.seed``
-101, 104, 103) that were never used while the network, the planner's family, the controller or
+101, 104, 105) that were never used while the network, the planner's family, the controller or
 these settings were chosen (that was done on cylinders and on other draws of mugs), so the
-certified sets are independent of every choice made before them.
+certified sets are independent of every choice made before them. Retired: 102 (its mugs were
+studied while the controller was designed) and 103 (the paper preset's first certificate, with
+20 posterior draws, was seen before the preset took 50).
 
 Rollouts per run ≈ ES          m · (iterations · (2·pairs + 1) + 1) · l
                  + baseline ES the same again (its datasets are l real mugs)
@@ -82,18 +84,20 @@ LAPTOP = {
 }
 
 # paper (m = l = 50, N = 500; Dask): ES 50·(8·9+1)·50 = 182.5k, prior draws 50·1000 = 50k,
-# posterior 20·500 = 10k, validation 2·500, initial 1000 → ≈ 245k rollouts (≈ 1 h on 2 cores).
+# posterior 50·500 = 25k, validation 2·500, initial 1000 → ≈ 260k rollouts (≈ 1 h 10 on 2 cores).
+# 50 posterior draws: the sample convergence bound over L = 25,000 (draw, mug) pairs costs
+# ~0.003 above the estimate at δ′ = 0.001, over 10,000 ~0.005
 # ES as long as demo's (on cylinders the latent prior N(0, I) already fails only ~4 %); no
 # data-splitting baseline (laptop has it): its ES on real mugs would double the cost
 PAPER = {
     "prior": {"m": 50, "l": 50, "seed": 0, **_GAUSSIAN},
     "es": {**_ES, "iterations": 8, "pairs": 4},
-    "real": {"n_envs": 500, "n_test": 500, "seed": 103},
+    "real": {"n_envs": 500, "n_test": 500, "seed": 105},
     "certify": {
         "delta": 0.009,
         "delta_prime": 0.001,
         "objective": "kl",
-        "posterior_draws": 20,
+        "posterior_draws": 50,
         "validation_draws": 2,
     },
     "baseline": {"enabled": False},

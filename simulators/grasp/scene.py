@@ -56,7 +56,6 @@ import math
 import shutil
 import tempfile
 import time
-from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,7 +73,10 @@ __all__ = ["EpisodeSettings", "Grasp", "GraspOutcome", "GraspScene"]
 GRAVITY = 9.81
 TABLE_FRICTION = 0.5
 TABLE_HALF_EXTENTS = (0.45, 0.45, 0.01)  # the visual table top; it collides as a plane
-SHAPE_CACHE_SIZE = 256
+#: objects one scene builds shapes for: PyBullet frees a shape only with its client (measured:
+#: ~0.9 MB a mug), so a full scene is replaced by a new one (``GraspScene.has_room``) instead of
+#: growing without end; rebuilding costs ~0.1 s (the gripper's URDF and the table)
+SHAPE_BUDGET = 256
 
 
 def rotate_points(points: np.ndarray, rot: np.ndarray) -> np.ndarray:
@@ -182,7 +184,7 @@ class GraspScene:
         self.settings = settings or EpisodeSettings()
         self._client = pb.connect(pb.DIRECT)
         self._tmp = tempfile.mkdtemp(prefix="pac-certify-grasp-")
-        self._shapes: OrderedDict[str, tuple[int, int]] = OrderedDict()
+        self._shapes: dict[str, tuple[int, int]] = {}
         self._object: int | None = None
         self._geometry: ObjectGeometry | None = None
         #: CPU seconds spent in each phase of ``execute`` and physics steps simulated there (for
@@ -240,10 +242,26 @@ class GraspScene:
 
     # ------------------------------------------------------------------ the object
 
+    def has_room(self, key: str) -> bool:
+        """Whether the scene can place object ``key`` within ``SHAPE_BUDGET`` objects' shapes."""
+        return key in self._shapes or len(self._shapes) < SHAPE_BUDGET
+
+    @property
+    def n_shapes(self) -> int:
+        """Objects whose shapes this scene has built (and holds until it is closed)."""
+        return len(self._shapes)
+
+    def _write_obj(self, lines: list[str]) -> str:
+        """Write an OBJ file into the scene's folder, named by its content; return its path."""
+        text = "\n".join(lines) + "\n"
+        path = f"{self._tmp}/{hashlib.sha256(text.encode()).hexdigest()[:32]}.obj"
+        with open(path, "w", encoding="ascii") as fh:
+            fh.write(text)
+        return path
+
     def _shape_ids(self, key: str, geometry: ObjectGeometry) -> tuple[int, int]:
-        """Collision + visual shape ids of an object, built once per scene (LRU bookkeeping)."""
+        """Collision + visual shape ids of an object, built once per scene."""
         if key in self._shapes:
-            self._shapes.move_to_end(key)
             return self._shapes[key]
         c = self._kw
         lines, offset = [], 1
@@ -255,25 +273,18 @@ class GraspScene:
             lines += [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in points]
             lines += [f"f {a + offset} {b + offset} {d + offset}" for a, b, d in hull.simplices]
             offset += len(points)
-        text = "\n".join(lines) + "\n"
-        path = f"{self._tmp}/{hashlib.sha256(text.encode()).hexdigest()[:32]}.obj"
-        with open(path, "w", encoding="ascii") as fh:
-            fh.write(text)
-        col = pb.createCollisionShape(pb.GEOM_MESH, fileName=path, **c)
+        col = pb.createCollisionShape(pb.GEOM_MESH, fileName=self._write_obj(lines), **c)
+        # the visual mesh from a file too: built from a vertex list, PyBullet never frees it,
+        # not even with its client (measured: ~1 MB a mug); the depth images are bitwise equal
+        faces = geometry.faces + 1
+        lines = [f"v {x!r} {y!r} {z!r}" for x, y, z in geometry.vertices.tolist()]
+        lines += [f"f {a} {b} {d}" for a, b, d in faces.tolist()]
         vis = pb.createVisualShape(
-            pb.GEOM_MESH,
-            vertices=geometry.vertices.tolist(),
-            indices=geometry.faces.reshape(-1).tolist(),
-            rgbaColor=[0.85, 0.85, 0.9, 1.0],
-            **c,
+            pb.GEOM_MESH, fileName=self._write_obj(lines), rgbaColor=[0.85, 0.85, 0.9, 1.0], **c
         )
         if col < 0 or vis < 0:
             raise RuntimeError(f"PyBullet could not build the shapes of {geometry.name}")
         self._shapes[key] = (col, vis)
-        # PyBullet cannot free a shape it may still use, so the cache only bounds its own
-        # bookkeeping; shapes are small
-        while len(self._shapes) > SHAPE_CACHE_SIZE:
-            self._shapes.popitem(last=False)
         return col, vis
 
     def place_object(self, key: str, geometry: ObjectGeometry, x: float, y: float, yaw: float):

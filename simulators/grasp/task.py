@@ -282,7 +282,12 @@ class GraspTask(Task):
             self._geometries.popitem(last=False)
         return geom
 
-    def _scene_(self) -> GraspScene:
+    def _scene_(self, key: str | None = None) -> GraspScene:
+        """The scene, replaced by a new one when it has no room for object ``key``'s shapes
+        (``scene.SHAPE_BUDGET``: PyBullet frees shapes only with the client)."""
+        if self._scene is not None and key is not None and not self._scene.has_room(key):
+            self._scene.close()
+            self._scene = None
         if self._scene is None:
             self._scene = GraspScene(self.camera, settings=self.settings, robot=self.robot)
         return self._scene
@@ -305,8 +310,9 @@ class GraspTask(Task):
         t0 = time.perf_counter()
         z, (x, y, yaw), obj = self._parse(params, env)
         geom = self.geometry(obj)
-        scene = self._scene_()
-        scene.place_object(_canonical(obj), geom, x, y, yaw)
+        object_key = _canonical(obj)
+        scene = self._scene_(object_key)
+        scene.place_object(object_key, geom, x, y, yaw)
         t1 = time.perf_counter()
         key = _canonical({"object": obj, "pose": [x, y, yaw]})
         observation = self._observations.get(key)
