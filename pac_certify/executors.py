@@ -311,6 +311,9 @@ class DaskExecutor(Executor):
     def _start_local(self, distributed: Any) -> None:
         import logging
 
+        # no memory limit, as the process backend: a unit's memory is the simulator's own, which
+        # Dask can neither spill nor wait out, so its default (pause a worker at 80 % of
+        # RAM / workers until memory is freed) turned a growing worker into a silent stall
         self._cluster = distributed.LocalCluster(
             n_workers=self.workers,
             threads_per_worker=1,
@@ -318,6 +321,7 @@ class DaskExecutor(Executor):
             host="127.0.0.1",
             dashboard_address=None,
             silence_logs=logging.ERROR,
+            memory_limit=0,
         )
         self._client = distributed.Client(self._cluster)
 

@@ -433,7 +433,8 @@ def test_presets_use_schema_keys_and_the_requested_sizes(task):
     # seeds whose mugs were studied (102) or whose certificate was seen before the preset
     # changed (103) are retired; the certified draws are independent of every choice made
     seeds = [presets[name]["real"]["seed"] for name in ("demo", "laptop", "paper")]
-    assert len(set(seeds)) == 3 and not set(seeds) & {102, 103}, seeds
+    assert len(set(seeds)) == 3, seeds
+    assert not set(seeds) & {102, 103}, seeds
 
 
 def test_episode_settings_are_validated_by_construction():

@@ -104,6 +104,9 @@ def test_dask_local_cluster_matches_serial_bitwise(reference, tmp_path):
     for workers in (2, 1):
         with make_executor("dask", workers=workers) as ex:
             assert ex.workers == workers
+            # no memory limit: a worker paused at Dask's limit would stall the run silently
+            limits = [w["memory_limit"] for w in ex._client.scheduler_info()["workers"].values()]
+            assert limits == [0] * workers
             tables, _ = _compute(tmp_path / f"run{workers}", _config(), executor=ex)
         for name, arr in _arrays(ref).items():
             assert np.array_equal(_arrays(tables)[name], arr), (workers, name)
