@@ -73,9 +73,9 @@ __all__ = ["EpisodeSettings", "Grasp", "GraspOutcome", "GraspScene"]
 GRAVITY = 9.81
 TABLE_FRICTION = 0.5
 TABLE_HALF_EXTENTS = (0.45, 0.45, 0.01)  # the visual table top; it collides as a plane
-#: objects one scene builds shapes for: PyBullet frees a shape only with its client (measured:
-#: ~0.9 MB a mug), so a full scene is replaced by a new one (``GraspScene.has_room``) instead of
-#: growing without end; rebuilding costs ~0.1 s (the gripper's URDF and the table)
+#: objects one scene builds shapes for: PyBullet has no call that frees a visual shape (its
+#: client frees them when it disconnects), so a full scene is replaced by a new one
+#: (``GraspScene.has_room``) instead of growing without end; a new scene costs ~20 ms
 SHAPE_BUDGET = 256
 
 
