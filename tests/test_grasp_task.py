@@ -330,7 +330,8 @@ def test_a_full_scene_is_replaced_and_rollouts_do_not_change(monkeypatch):
 
 def test_rebuilt_objects_do_not_grow_the_process_memory(monkeypatch):
     """Each object placed in a new scene builds its shapes again: their memory must be freed
-    with the scene (a visual shape built from a vertex list leaked ~1 MB a mug, measured)."""
+    with the scene (measured: a visual shape built from a vertex list leaked ~1 MB a mug, one
+    read from a new path for every scene ~0.2 MB)."""
     monkeypatch.setattr(scene_module, "SHAPE_BUDGET", 1)
     task = GraspTask()
     envs = [task.sample_real(np.random.default_rng([32, i])) for i in range(3)]
@@ -338,10 +339,10 @@ def test_rebuilt_objects_do_not_grow_the_process_memory(monkeypatch):
     for env in envs:  # warm: the mugs' geometries and observations are cached
         task.rollout(z, env)
     before = _rss_mb()
-    for _ in range(30):  # 90 scenes, 90 objects' shapes built and dropped
+    for _ in range(40):  # 120 scenes, 120 objects' shapes built and dropped
         for env in envs:
             task.rollout(z, env)
-    assert _rss_mb() - before < 25.0
+    assert _rss_mb() - before < 8.0
     task.close()
 
 

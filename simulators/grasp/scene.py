@@ -53,6 +53,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import math
+import os
 import shutil
 import tempfile
 import time
@@ -75,7 +76,8 @@ TABLE_FRICTION = 0.5
 TABLE_HALF_EXTENTS = (0.45, 0.45, 0.01)  # the visual table top; it collides as a plane
 #: objects one scene builds shapes for: PyBullet has no call that frees a visual shape (its
 #: client frees them when it disconnects), so a full scene is replaced by a new one
-#: (``GraspScene.has_room``) instead of growing without end; a new scene costs ~20 ms
+#: (``GraspScene.has_room``, sharing the old one's ``mesh_folder``) instead of growing without
+#: end; a new scene costs ~20 ms
 SHAPE_BUDGET = 256
 
 
@@ -177,13 +179,19 @@ class GraspScene:
         *,
         settings: EpisodeSettings | None = None,
         robot: str = "hand",
+        mesh_folder: str | None = None,
     ):
+        """``mesh_folder``: where the objects' OBJ files are written (default: the scene's own
+        temporary folder). PyBullet keeps what it read from a visual mesh file for the life of
+        the process, keyed by the file's path, so scenes that replace one another should share
+        one folder: an object placed again in a later scene then reads the same path."""
         if robot not in ROBOTS:
             raise ValueError(f"robot must be one of {', '.join(ROBOTS)}, got {robot!r}")
         self.camera = camera or DepthCamera()
         self.settings = settings or EpisodeSettings()
         self._client = pb.connect(pb.DIRECT)
         self._tmp = tempfile.mkdtemp(prefix="pac-certify-grasp-")
+        self._mesh_folder = mesh_folder or self._tmp
         self._shapes: dict[str, tuple[int, int]] = {}
         self._object: int | None = None
         self._geometry: ObjectGeometry | None = None
@@ -252,11 +260,12 @@ class GraspScene:
         return len(self._shapes)
 
     def _write_obj(self, lines: list[str]) -> str:
-        """Write an OBJ file into the scene's folder, named by its content; return its path."""
+        """Write an OBJ file into the mesh folder, named by its content; return its path."""
         text = "\n".join(lines) + "\n"
-        path = f"{self._tmp}/{hashlib.sha256(text.encode()).hexdigest()[:32]}.obj"
-        with open(path, "w", encoding="ascii") as fh:
-            fh.write(text)
+        path = f"{self._mesh_folder}/{hashlib.sha256(text.encode()).hexdigest()[:32]}.obj"
+        if not os.path.exists(path):  # named by content: an existing file holds this text
+            with open(path, "w", encoding="ascii") as fh:
+                fh.write(text)
         return path
 
     def _shape_ids(self, key: str, geometry: ObjectGeometry) -> tuple[int, int]:

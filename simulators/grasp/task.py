@@ -31,6 +31,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import tempfile
 import time
 from collections import OrderedDict
 from collections.abc import Mapping, Sequence
@@ -136,6 +137,7 @@ class GraspTask(Task):
         self.settings = EpisodeSettings()
         self._network: GraspNetwork | None = None
         self._scene: GraspScene | None = None
+        self._mesh_folder: tempfile.TemporaryDirectory | None = None
         self._geometries: OrderedDict[str, shapes.ObjectGeometry] = OrderedDict()
         self._observations: OrderedDict[str, Observation] = OrderedDict()
         self.profile = {"setup": 0.0, "camera": 0.0, "policy": 0.0, "physics": 0.0, "n": 0}
@@ -232,10 +234,14 @@ class GraspTask(Task):
         if self._scene is not None:
             self._scene.close()
             self._scene = None
+        if self._mesh_folder is not None:
+            self._mesh_folder.cleanup()
+            self._mesh_folder = None
 
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
         state["_scene"] = None
+        state["_mesh_folder"] = None
         state["_network"] = None
         state["_geometries"] = OrderedDict()
         state["_observations"] = OrderedDict()
@@ -289,7 +295,14 @@ class GraspTask(Task):
             self._scene.close()
             self._scene = None
         if self._scene is None:
-            self._scene = GraspScene(self.camera, settings=self.settings, robot=self.robot)
+            if self._mesh_folder is None:  # one for every scene of this task (see GraspScene)
+                self._mesh_folder = tempfile.TemporaryDirectory(prefix="pac-certify-meshes-")
+            self._scene = GraspScene(
+                self.camera,
+                settings=self.settings,
+                robot=self.robot,
+                mesh_folder=self._mesh_folder.name,
+            )
         return self._scene
 
     def _parse(self, params: np.ndarray, env: EnvSpec) -> tuple[np.ndarray, tuple, Mapping]:
